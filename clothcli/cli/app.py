@@ -1,0 +1,74 @@
+"""The `clothcli` command: one Typer app, one module per command group, every user error one line."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from clothcli import __version__
+from clothcli.cli import collect, data, explore, label, learn, review, rig, sim
+from clothcli.cli.common import AppState, err_console
+from clothcli.errors import ClothError
+
+app = typer.Typer(
+    name="clothcli",
+    help="Learn what clothes are made of by touch: collect GelSight gripping iterations, review, label, "
+    "train and explore (Yuan et al., ICRA 2018).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    rich_markup_mode="rich",
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"clothcli {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_callback(
+    ctx: typer.Context,
+    data_dir: Path = typer.Option(
+        Path("./clothdata"), "--data", envvar="CLOTHCLI_DATA", help="Dataset root (catalog + recordings).",
+        show_default=True,
+    ),
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    ctx.obj = AppState(data_root=data_dir)
+
+
+for module in (collect, review, label, learn, explore, data, sim, rig):
+    module.register(app)
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the CLI and return its exit code; ClothError becomes one line on stderr."""
+    try:
+        app(args=argv, prog_name="clothcli", standalone_mode=False)
+    except ClothError as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        err_console.print("[yellow]interrupted[/]")
+        return 130
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:
+        err_console.print("aborted")
+        return 1
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            return exc.exit_code
+        raise
+    return 0
+
+
+def main() -> None:
+    sys.exit(run())

@@ -1,0 +1,400 @@
+"""The SQLite catalog at the dataset root: garments, labels, sessions, the iteration index and reviews.
+
+Recordings are the truth for what was measured; the catalog is the index over them plus what people
+decided (labels, review verdicts), both kept with full history. `reindex` rebuilds the iteration index
+from the files. WAL mode and a busy timeout let several collecting processes share it.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import sqlite3
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from clothcli.errors import CatalogError
+from clothcli.schema import Schema
+
+CATALOG_VERSION = 1
+CATALOG_FILENAME = "catalog.sqlite"
+RECORDINGS_DIR = "recordings"
+LABEL_KINDS = ("person", "imported", "sim_truth")  # precedence: a person's label wins
+VERDICTS = ("valid", "invalid")
+
+_SCHEMA_SQL = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS garments (
+  garment_id INTEGER PRIMARY KEY,
+  source TEXT NOT NULL,               -- 'sim', 'real', 'icra18'
+  name TEXT NOT NULL DEFAULT '',
+  sim_seed INTEGER,
+  split TEXT,                         -- original split of an imported dataset ('train' / 'test')
+  created_at TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS labels (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  garment_id INTEGER NOT NULL REFERENCES garments(garment_id),
+  property TEXT NOT NULL,
+  class_index INTEGER NOT NULL,
+  class_key TEXT NOT NULL,
+  kind TEXT NOT NULL,                 -- 'person', 'imported', 'sim_truth'
+  author TEXT NOT NULL,
+  schema_version INTEGER NOT NULL,
+  schema_hash TEXT NOT NULL,
+  created_at TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS labels_by_garment ON labels(garment_id, property, kind, id);
+CREATE TABLE IF NOT EXISTS sessions (
+  session_id TEXT PRIMARY KEY,
+  garment_id INTEGER NOT NULL REFERENCES garments(garment_id),
+  kind TEXT NOT NULL,                 -- 'collect', 'explore', 'import'
+  rig_name TEXT NOT NULL,
+  seed INTEGER,
+  sensor_id TEXT NOT NULL DEFAULT '',
+  planned_iterations INTEGER,
+  status TEXT NOT NULL,               -- 'running', 'finished', 'interrupted', 'aborted'
+  config_json TEXT NOT NULL DEFAULT '{}',
+  started_at TEXT NOT NULL,
+  finished_at TEXT
+);
+CREATE TABLE IF NOT EXISTS iterations (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  session_id TEXT NOT NULL REFERENCES sessions(session_id),
+  iteration_index INTEGER NOT NULL,
+  garment_id INTEGER NOT NULL,
+  path TEXT NOT NULL UNIQUE,          -- relative to the dataset root
+  contact INTEGER NOT NULL,
+  contact_score REAL NOT NULL,
+  outcome TEXT NOT NULL,
+  n_frames INTEGER NOT NULL,
+  sensor_id TEXT NOT NULL,
+  started_at TEXT NOT NULL,
+  finished_at TEXT NOT NULL,
+  UNIQUE(session_id, iteration_index)
+);
+CREATE INDEX IF NOT EXISTS iterations_by_garment ON iterations(garment_id);
+CREATE TABLE IF NOT EXISTS reviews (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  iteration_id INTEGER NOT NULL REFERENCES iterations(id),
+  verdict TEXT NOT NULL,              -- 'valid', 'invalid'
+  source TEXT NOT NULL,               -- 'person', 'auto' (accepted automatic verdict)
+  author TEXT NOT NULL,
+  note TEXT NOT NULL DEFAULT '',
+  created_at TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS reviews_by_iteration ON reviews(iteration_id, id);
+"""
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def make_session_id(garment_id: int, kind: str = "collect") -> str:
+    """Sortable and unique across processes: g0042-c-20261212T121900-1a2b."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+    return f"g{garment_id:04d}-{kind[0]}-{stamp}-{secrets.token_hex(2)}"
+
+
+@dataclass(frozen=True)
+class IterationRow:
+    id: int
+    session_id: str
+    iteration_index: int
+    garment_id: int
+    path: str
+    contact: bool
+    contact_score: float
+    outcome: str
+    n_frames: int
+    sensor_id: str
+    started_at: str
+    finished_at: str
+    review_verdict: str | None  # the latest review, if any
+    review_source: str | None
+
+    @property
+    def ref(self) -> str:
+        return f"{self.session_id}/{self.iteration_index}"
+
+    @property
+    def effective_valid(self) -> bool:
+        """The success flag used everywhere: the person's verdict where there is one, else the automatic one."""
+        if self.review_verdict is not None:
+            return self.review_verdict == "valid"
+        return self.contact
+
+    @property
+    def review_state(self) -> str:
+        """'valid', 'invalid' (reviewed) or 'unreviewed'."""
+        return self.review_verdict or "unreviewed"
+
+
+_ITER_SELECT = """
+SELECT i.id, i.session_id, i.iteration_index, i.garment_id, i.path, i.contact, i.contact_score, i.outcome,
+       i.n_frames, i.sensor_id, i.started_at, i.finished_at, r.verdict, r.source
+FROM iterations i
+LEFT JOIN reviews r ON r.id = (SELECT MAX(id) FROM reviews WHERE iteration_id = i.id)
+"""
+
+
+class Catalog:
+    """One open catalog. Every write is its own committed transaction: a crash loses nothing decided."""
+
+    def __init__(self, root: Path, conn: sqlite3.Connection):
+        self.root = root
+        self.conn = conn
+
+    # ---- opening -------------------------------------------------------------------------------
+    @classmethod
+    def open(cls, root: str | Path, create: bool = True) -> Catalog:
+        root_path = Path(root)
+        db = root_path / CATALOG_FILENAME
+        if not db.exists() and not create:
+            raise CatalogError(f"no catalog at {db}; collect or import data first (or pass --data DIR)")
+        root_path.mkdir(parents=True, exist_ok=True)
+        try:
+            conn = sqlite3.connect(db, timeout=60.0, isolation_level=None)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA busy_timeout = 60000")
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.execute("PRAGMA synchronous = NORMAL")
+            conn.execute("PRAGMA foreign_keys = ON")
+            cls._migrate(conn, db)
+        except sqlite3.DatabaseError as exc:
+            raise CatalogError(f"{db}: not a readable catalog ({exc})") from None
+        return cls(root_path, conn)
+
+    @staticmethod
+    def _migrate(conn: sqlite3.Connection, db: Path) -> None:
+        has_meta = conn.execute("SELECT name FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
+        if has_meta:
+            row = conn.execute("SELECT value FROM meta WHERE key='catalog_version'").fetchone()
+            version = int(row[0]) if row else 0
+            if version > CATALOG_VERSION:
+                raise CatalogError(
+                    f"{db}: catalog version {version} was written by a newer clothcli "
+                    f"(this one reads up to {CATALOG_VERSION}); upgrade clothcli"
+                )
+        _retry(lambda: conn.executescript("BEGIN IMMEDIATE;" + _SCHEMA_SQL + "COMMIT;"))
+        _retry(lambda: conn.execute(
+            "INSERT OR IGNORE INTO meta(key, value) VALUES ('catalog_version', ?)", (str(CATALOG_VERSION),)
+        ))
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> Catalog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _write(self, sql: str, params: tuple = ()) -> sqlite3.Cursor:
+        return _retry(lambda: self.conn.execute(sql, params))
+
+    # ---- garments ------------------------------------------------------------------------------
+    def ensure_garment(self, garment_id: int, source: str, name: str = "", sim_seed: int | None = None,
+                       split: str | None = None) -> bool:
+        """Create the garment if it is new; True if it was created."""
+        cur = self._write(
+            "INSERT OR IGNORE INTO garments(garment_id, source, name, sim_seed, split, created_at) "
+            "VALUES (?, ?, ?, ?, ?, ?)",
+            (int(garment_id), source, name, sim_seed, split, utc_now()),
+        )
+        return cur.rowcount == 1
+
+    def set_garment_split(self, garment_id: int, split: str | None) -> None:
+        self._write("UPDATE garments SET split = ? WHERE garment_id = ?", (split, int(garment_id)))
+
+    def garment(self, garment_id: int) -> dict[str, Any] | None:
+        row = self.conn.execute("SELECT * FROM garments WHERE garment_id = ?", (int(garment_id),)).fetchone()
+        return dict(row) if row else None
+
+    def garments(self) -> list[dict[str, Any]]:
+        return [dict(r) for r in self.conn.execute("SELECT * FROM garments ORDER BY garment_id")]
+
+    # ---- labels --------------------------------------------------------------------------------
+    def set_labels(self, garment_id: int, labels: dict[str, int], schema: Schema, kind: str = "person",
+                   author: str = "") -> None:
+        if kind not in LABEL_KINDS:
+            raise CatalogError(f"label kind {kind!r} is not one of {LABEL_KINDS}")
+        if self.garment(garment_id) is None:
+            self.ensure_garment(garment_id, source="real")
+        now = utc_now()
+        rows = [
+            (int(garment_id), key, int(idx), schema.get(key).classes[int(idx)].key, kind, author or _user(),
+             schema.version, schema.content_hash, now)
+            for key, idx in labels.items()
+        ]
+
+        def insert() -> None:
+            with self.conn:
+                self.conn.execute("BEGIN IMMEDIATE")
+                self.conn.executemany(
+                    "INSERT INTO labels(garment_id, property, class_index, class_key, kind, author, "
+                    "schema_version, schema_hash, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    rows,
+                )
+
+        _retry(insert)
+
+    def labels(self, garment_id: int, schema: Schema, kinds: tuple[str, ...] = LABEL_KINDS) -> dict[str, int]:
+        """The current label of each property: the newest label of the highest-precedence kind.
+
+        Labels made under another schema hash are ignored: their class indices may mean something else.
+        """
+        out: dict[str, int] = {}
+        for kind in reversed([k for k in LABEL_KINDS if k in kinds]):
+            for row in self.conn.execute(
+                "SELECT property, class_index FROM labels WHERE garment_id = ? AND kind = ? AND schema_hash = ? "
+                "ORDER BY id",
+                (int(garment_id), kind, schema.content_hash),
+            ):
+                out[row["property"]] = int(row["class_index"])
+        return out
+
+    def label_kinds(self, garment_id: int) -> set[str]:
+        return {r[0] for r in self.conn.execute("SELECT DISTINCT kind FROM labels WHERE garment_id = ?",
+                                                (int(garment_id),))}
+
+    def label_history(self, garment_id: int) -> list[dict[str, Any]]:
+        return [dict(r) for r in self.conn.execute(
+            "SELECT * FROM labels WHERE garment_id = ? ORDER BY id", (int(garment_id),))]
+
+    # ---- sessions ------------------------------------------------------------------------------
+    def create_session(self, session_id: str, garment_id: int, kind: str, rig_name: str, seed: int | None,
+                       sensor_id: str, planned_iterations: int | None, config: dict[str, Any]) -> None:
+        self._write(
+            "INSERT INTO sessions(session_id, garment_id, kind, rig_name, seed, sensor_id, planned_iterations, "
+            "status, config_json, started_at) VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?)",
+            (session_id, int(garment_id), kind, rig_name, seed, sensor_id, planned_iterations,
+             json.dumps(config, default=str), utc_now()),
+        )
+
+    def set_session_status(self, session_id: str, status: str) -> None:
+        finished = utc_now() if status != "running" else None
+        self._write("UPDATE sessions SET status = ?, finished_at = ? WHERE session_id = ?",
+                    (status, finished, session_id))
+
+    def session(self, session_id: str) -> dict[str, Any] | None:
+        row = self.conn.execute("SELECT * FROM sessions WHERE session_id = ?", (session_id,)).fetchone()
+        if row is None:
+            return None
+        out = dict(row)
+        out["config"] = json.loads(out.pop("config_json") or "{}")
+        return out
+
+    def sessions(self, garment_id: int | None = None) -> list[dict[str, Any]]:
+        sql, params = "SELECT session_id FROM sessions", ()
+        if garment_id is not None:
+            sql, params = sql + " WHERE garment_id = ?", (int(garment_id),)
+        return [self.session(r[0]) for r in self.conn.execute(sql + " ORDER BY started_at", params)]
+
+    def next_iteration_index(self, session_id: str) -> int:
+        row = self.conn.execute("SELECT MAX(iteration_index) FROM iterations WHERE session_id = ?",
+                                (session_id,)).fetchone()
+        return 0 if row[0] is None else int(row[0]) + 1
+
+    # ---- iterations ----------------------------------------------------------------------------
+    def session_dir(self, garment_id: int, session_id: str) -> Path:
+        return self.root / RECORDINGS_DIR / f"g{int(garment_id):04d}" / session_id
+
+    def add_iteration(self, rec: Any, path: Path) -> int:
+        """Index a finished iteration file (an IterationRecord and where it lies). Idempotent by path."""
+        rel = str(Path(path).resolve().relative_to(self.root.resolve()))
+        self._write(
+            "INSERT OR IGNORE INTO iterations(session_id, iteration_index, garment_id, path, contact, contact_score, "
+            "outcome, n_frames, sensor_id, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (rec.session_id, int(rec.iteration_index), int(rec.garment_id), rel, int(bool(rec.contact)),
+             float(rec.contact_score), rec.outcome, int(rec.n_frames), rec.sensor_id, rec.started_at,
+             rec.finished_at),
+        )
+        row = self.conn.execute("SELECT id FROM iterations WHERE path = ?", (rel,)).fetchone()
+        return int(row[0])
+
+    def iterations(self, garment_id: int | None = None, session_id: str | None = None) -> list[IterationRow]:
+        where, params = [], []
+        if garment_id is not None:
+            where.append("i.garment_id = ?")
+            params.append(int(garment_id))
+        if session_id is not None:
+            where.append("i.session_id = ?")
+            params.append(session_id)
+        sql = _ITER_SELECT + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY i.id"
+        return [_iter_row(r) for r in self.conn.execute(sql, params)]
+
+    def iteration(self, ref: str | int) -> IterationRow:
+        """An iteration by id (`17`), by `SESSION/INDEX`, or by file path."""
+        text = str(ref).strip()
+        if text.isdigit():
+            row = self.conn.execute(_ITER_SELECT + " WHERE i.id = ?", (int(text),)).fetchone()
+        elif text.endswith(".h5"):
+            p = Path(text)
+            rel = str(p.resolve().relative_to(self.root.resolve())) if p.is_absolute() or p.exists() else text
+            row = self.conn.execute(_ITER_SELECT + " WHERE i.path = ?", (rel,)).fetchone()
+        elif "/" in text and text.rsplit("/", 1)[1].isdigit():
+            session_id, index = text.rsplit("/", 1)
+            row = self.conn.execute(_ITER_SELECT + " WHERE i.session_id = ? AND i.iteration_index = ?",
+                                    (session_id, int(index))).fetchone()
+        else:
+            raise CatalogError(f"{ref!r} is not an iteration reference (an id, SESSION/INDEX, or a .h5 path)")
+        if row is None:
+            raise CatalogError(f"no iteration {ref!r} in the catalog at {self.root}")
+        return _iter_row(row)
+
+    def iteration_path(self, row: IterationRow) -> Path:
+        return self.root / row.path
+
+    def remove_iteration_index(self, iteration_id: int) -> None:
+        """Drop an index row whose file is gone (used by reindex); its reviews stay in history."""
+        self._write("DELETE FROM iterations WHERE id = ?", (int(iteration_id),))
+
+    # ---- reviews -------------------------------------------------------------------------------
+    def add_review(self, iteration_id: int, verdict: str, source: str = "person", author: str = "",
+                   note: str = "") -> None:
+        if verdict not in VERDICTS:
+            raise CatalogError(f"verdict {verdict!r} is not one of {', '.join(VERDICTS)}")
+        self._write(
+            "INSERT INTO reviews(iteration_id, verdict, source, author, note, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+            (int(iteration_id), verdict, source, author or _user(), note, utc_now()),
+        )
+
+    def review_history(self, iteration_id: int) -> list[dict[str, Any]]:
+        return [dict(r) for r in self.conn.execute(
+            "SELECT * FROM reviews WHERE iteration_id = ? ORDER BY id", (int(iteration_id),))]
+
+
+def _iter_row(r: sqlite3.Row) -> IterationRow:
+    return IterationRow(
+        id=int(r[0]), session_id=r[1], iteration_index=int(r[2]), garment_id=int(r[3]), path=r[4],
+        contact=bool(r[5]), contact_score=float(r[6]), outcome=r[7], n_frames=int(r[8]), sensor_id=r[9],
+        started_at=r[10], finished_at=r[11], review_verdict=r[12], review_source=r[13],
+    )
+
+
+def _user() -> str:
+    import getpass
+
+    try:
+        return getpass.getuser()
+    except Exception:  # noqa: BLE001 - no passwd entry in some containers
+        return "unknown"
+
+
+def _retry(fn: Any, attempts: int = 20) -> Any:
+    """Run a write, retrying while another process holds the write lock beyond the busy timeout."""
+    for attempt in range(attempts):
+        try:
+            return fn()
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) and "busy" not in str(exc):
+                raise
+            if attempt == attempts - 1:
+                raise CatalogError(f"catalog is locked by another process ({exc})") from None
+            time.sleep(0.05 * (attempt + 1))
+    return None

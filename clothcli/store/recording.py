@@ -1,0 +1,267 @@
+"""One HDF5 file per gripping iteration (layout: schemas/recording.md): atomic write, typed read.
+
+A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place,
+so a crash leaves either the complete file or no file under the final name. Finished files are never
+rewritten. GelSight frames are stored one frame per chunk, deflate-compressed; the chunks are compressed
+by a small thread pool (zlib releases the GIL) and written with HDF5's direct chunk write, which any
+HDF5 reader decodes with the standard deflate filter.
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from clothcli import __version__
+from clothcli.errors import RecordingError
+
+FORMAT_NAME = "clothcli-iteration"
+FORMAT_VERSION = 1
+SUPPORTED_FORMAT_VERSIONS = (1,)
+DEFAULT_DEFLATE_LEVEL = 1
+_H5_DEFLATE = 1  # HDF5 filter id of deflate (gzip)
+_TMP_SUFFIX = ".partial"
+
+
+@dataclass
+class IterationRecord:
+    """Everything one gripping iteration leaves behind. Arrays carry their units in their names."""
+
+    garment_id: int
+    session_id: str
+    iteration_index: int
+    rig_name: str
+    sensor_id: str
+    frames_rgb: np.ndarray  # uint8 (T, H, W, 3): GelSight frames during the closure
+    frame_time_s: np.ndarray  # float64 (T,): seconds since the closure started
+    gripper_width_mm: np.ndarray  # float32 (T,): opening width at each frame
+    gripper_force_n: np.ndarray  # float32 (T,): grip force at each frame
+    background_rgb: np.ndarray  # uint8 (H, W, 3): the sensor's no-contact frame
+    depth_patch_m: np.ndarray  # float32 (P, P): world-frame heights around the grip point, NaN = unknown
+    depth_patch_size_m: float  # side length of the square patch (0.11 m in the paper)
+    grip_point_m: np.ndarray  # float64 (3,): the chosen grip point, world frame
+    gripper_yaw_rad: float  # gripper yaw about z at the grip
+    camera_K: np.ndarray  # float64 (3, 3)
+    camera_T_cam_to_world: np.ndarray  # float64 (4, 4)
+    contact: bool  # the automatic contact/success verdict
+    contact_score: float  # the contact measure behind it
+    outcome: str  # "contact", "no_contact", "slipped", "fault"
+    started_at: str  # ISO 8601 UTC
+    finished_at: str
+    fps: float = 30.0
+    fault_reason: str = ""
+    candidates_m: np.ndarray | None = None  # float32 (N, 3): wrinkle candidates, world frame
+    depth_image_m: np.ndarray | None = None  # float32 (H, W): the raw camera range image
+    descent_z_m: float = float("nan")  # TCP height at the closure
+    clothcli_version: str = __version__
+    attrs: dict[str, Any] = field(default_factory=dict)  # extra provenance (importer, policy, ...)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frames_rgb.shape[0])
+
+    @property
+    def iteration_id(self) -> str:
+        return f"{self.session_id}/{self.iteration_index}"
+
+
+def iteration_filename(iteration_index: int) -> str:
+    return f"iter_{iteration_index:04d}.h5"
+
+
+def _validate(rec: IterationRecord) -> None:
+    f = rec.frames_rgb
+    if f.dtype != np.uint8 or f.ndim != 4 or f.shape[-1] != 3:
+        raise RecordingError(f"frames_rgb must be uint8 (T,H,W,3), got {f.dtype} {f.shape}")
+    t = f.shape[0]
+    for name in ("frame_time_s", "gripper_width_mm", "gripper_force_n"):
+        if np.asarray(getattr(rec, name)).shape != (t,):
+            raise RecordingError(f"{name} must have shape ({t},), got {np.asarray(getattr(rec, name)).shape}")
+    if rec.background_rgb.dtype != np.uint8 or rec.background_rgb.shape != f.shape[1:]:
+        if not (t == 0 and rec.background_rgb.ndim == 3):
+            raise RecordingError(f"background_rgb must be uint8 {f.shape[1:]}, got {rec.background_rgb.shape}")
+
+
+def _compress_frame(frame: np.ndarray, level: int) -> bytes:
+    return zlib.compress(np.ascontiguousarray(frame).tobytes(), level)
+
+
+def write_iteration(
+    path: str | Path,
+    rec: IterationRecord,
+    deflate_level: int = DEFAULT_DEFLATE_LEVEL,
+    workers: int = 2,
+) -> Path:
+    """Write `rec` to `path` atomically. Refuses to overwrite a finished file."""
+    _validate(rec)
+    final = Path(path)
+    if final.exists():
+        raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.name}.{os.getpid()}{_TMP_SUFFIX}")
+    try:
+        with h5py.File(tmp, "w", libver=("v110", "latest")) as h5:
+            _write_into(h5, rec, deflate_level, workers)
+            h5.flush()
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.rename(tmp, final)
+        dir_fd = os.open(final.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return final
+
+
+def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -> None:
+    h5.attrs.update({
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "clothcli_version": rec.clothcli_version,
+        "garment_id": int(rec.garment_id),
+        "session_id": rec.session_id,
+        "iteration_index": int(rec.iteration_index),
+        "rig_name": rec.rig_name,
+        "started_at": rec.started_at,
+        "finished_at": rec.finished_at,
+        "outcome": rec.outcome,
+        "fault_reason": rec.fault_reason,
+    })
+    for key, value in rec.attrs.items():
+        h5.attrs[f"x_{key}"] = value
+    gs = h5.create_group("gelsight")
+    gs.attrs.update({"sensor_id": rec.sensor_id, "fps": float(rec.fps)})
+    t, height, width, _ = rec.frames_rgb.shape
+    frames = gs.create_dataset(
+        "frames", shape=rec.frames_rgb.shape, dtype=np.uint8,
+        chunks=(1, max(height, 1), max(width, 1), 3), compression="gzip", compression_opts=level,
+    )
+    frames.attrs["unit"] = "8-bit RGB"
+    if t:
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            blobs = pool.map(lambda fr: _compress_frame(fr, level), rec.frames_rgb)
+            for i, blob in enumerate(blobs):
+                frames.id.write_direct_chunk((i, 0, 0, 0), blob, filter_mask=0)
+    gs.create_dataset("time_s", data=np.asarray(rec.frame_time_s, np.float64))
+    gs.create_dataset("background", data=rec.background_rgb, compression="gzip", compression_opts=level)
+    gr = h5.create_group("gripper")
+    gr.create_dataset("width_mm", data=np.asarray(rec.gripper_width_mm, np.float32))
+    gr.create_dataset("force_n", data=np.asarray(rec.gripper_force_n, np.float32))
+    dp = h5.create_group("depth")
+    patch = dp.create_dataset("patch_m", data=np.asarray(rec.depth_patch_m, np.float32), compression="gzip")
+    patch.attrs["size_m"] = float(rec.depth_patch_size_m)
+    n = max(int(np.asarray(rec.depth_patch_m).shape[0]), 1)
+    patch.attrs["pixel_m"] = float(rec.depth_patch_size_m) / n
+    if rec.candidates_m is not None:
+        dp.create_dataset("candidates_m", data=np.asarray(rec.candidates_m, np.float32).reshape(-1, 3))
+    if rec.depth_image_m is not None:
+        dp.create_dataset("image_m", data=np.asarray(rec.depth_image_m, np.float32), compression="gzip",
+                          compression_opts=level, shuffle=True)
+    cam = h5.create_group("camera")
+    cam.create_dataset("K", data=np.asarray(rec.camera_K, np.float64).reshape(3, 3))
+    cam.create_dataset("T_cam_to_world", data=np.asarray(rec.camera_T_cam_to_world, np.float64).reshape(4, 4))
+    grip = h5.create_group("grip")
+    grip.create_dataset("point_m", data=np.asarray(rec.grip_point_m, np.float64).reshape(3))
+    grip.attrs["yaw_rad"] = float(rec.gripper_yaw_rad)
+    grip.attrs["descent_z_m"] = float(rec.descent_z_m)
+    verdict = h5.create_group("verdict")
+    verdict.attrs["contact"] = bool(rec.contact)
+    verdict.attrs["contact_score"] = float(rec.contact_score)
+
+
+def _open(path: Path) -> h5py.File:
+    if not path.exists():
+        raise RecordingError(f"{path}: no such recording")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError:
+        raise RecordingError(f"{path}: not a readable HDF5 file (corrupt or truncated)") from None
+    fmt = h5.attrs.get("format")
+    if fmt != FORMAT_NAME:
+        h5.close()
+        raise RecordingError(f"{path}: not a clothcli iteration file (format attribute {fmt!r})")
+    version = int(h5.attrs.get("format_version", -1))
+    if version not in SUPPORTED_FORMAT_VERSIONS:
+        h5.close()
+        raise RecordingError(
+            f"{path}: recording format version {version} is not supported by this clothcli "
+            f"(reads {', '.join(map(str, SUPPORTED_FORMAT_VERSIONS))}); upgrade clothcli"
+        )
+    return h5
+
+
+def open_iteration(path: str | Path) -> h5py.File:
+    """Open a recording for lazy reading (e.g. single frames in a DataLoader worker), format-checked."""
+    return _open(Path(path))
+
+
+def read_iteration(path: str | Path, frames: bool = True) -> IterationRecord:
+    """Read a whole iteration into a typed record; `frames=False` skips the video (metadata only)."""
+    p = Path(path)
+    h5 = _open(p)
+    try:
+        return _read_from(h5, frames)
+    except (KeyError, OSError, ValueError) as exc:
+        raise RecordingError(f"{p}: damaged recording ({exc})") from None
+    finally:
+        h5.close()
+
+
+def _str(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
+    a = h5.attrs
+    gs, dp = h5["gelsight"], h5["depth"]
+    frame_ds = gs["frames"]
+    frames_rgb = frame_ds[()] if frames else np.zeros((0, *frame_ds.shape[1:]), np.uint8)
+    extra = {k[2:]: (v.decode() if isinstance(v, bytes) else v) for k, v in a.items() if k.startswith("x_")}
+    return IterationRecord(
+        garment_id=int(a["garment_id"]),
+        session_id=_str(a["session_id"]),
+        iteration_index=int(a["iteration_index"]),
+        rig_name=_str(a["rig_name"]),
+        sensor_id=_str(gs.attrs["sensor_id"]),
+        frames_rgb=frames_rgb,
+        frame_time_s=gs["time_s"][()],
+        gripper_width_mm=h5["gripper/width_mm"][()],
+        gripper_force_n=h5["gripper/force_n"][()],
+        background_rgb=gs["background"][()],
+        depth_patch_m=dp["patch_m"][()],
+        depth_patch_size_m=float(dp["patch_m"].attrs["size_m"]),
+        grip_point_m=h5["grip/point_m"][()],
+        gripper_yaw_rad=float(h5["grip"].attrs["yaw_rad"]),
+        camera_K=h5["camera/K"][()],
+        camera_T_cam_to_world=h5["camera/T_cam_to_world"][()],
+        contact=bool(h5["verdict"].attrs["contact"]),
+        contact_score=float(h5["verdict"].attrs["contact_score"]),
+        outcome=_str(a["outcome"]),
+        started_at=_str(a["started_at"]),
+        finished_at=_str(a["finished_at"]),
+        fps=float(gs.attrs.get("fps", 30.0)),
+        fault_reason=_str(a.get("fault_reason", "")),
+        candidates_m=dp["candidates_m"][()] if "candidates_m" in dp else None,
+        depth_image_m=dp["image_m"][()] if "image_m" in dp else None,
+        descent_z_m=float(h5["grip"].attrs.get("descent_z_m", float("nan"))),
+        clothcli_version=_str(a.get("clothcli_version", "")),
+        attrs=extra,
+    )
+
+
+def is_partial(path: Path) -> bool:
+    return path.name.endswith(_TMP_SUFFIX)
