@@ -34,8 +34,9 @@ DRIVER_MODULES: dict[str, str] = {
 @dataclass
 class RigContext:
     config: RigConfig
-    seed: int = 0
+    seed: int = 0  # the session's seed: every random choice of the simulated devices derives from it
     garment_id: int | None = None
+    garment_seed: int = 0  # the simulated garment generator's seed (catalog garments.sim_seed)
     shared: dict[str, Any] = field(default_factory=dict)
 
 
@@ -91,6 +92,16 @@ class Rig:
         if errors:
             raise errors[0]
 
+    def begin_iteration(self, iteration_index: int) -> None:
+        """Tell devices a new gripping iteration starts (simulated devices re-seed from it; real ones ignore it).
+
+        This is what makes iteration k of a resumed session identical to iteration k of an uninterrupted one.
+        """
+        for device in (self.arm.inner, self.gripper.inner, self.tactile, self.depth):
+            hook = getattr(device, "begin_iteration", None)
+            if callable(hook):
+                hook(iteration_index)
+
     def __enter__(self) -> Rig:
         self.connect()
         return self
@@ -99,8 +110,8 @@ class Rig:
         self.disconnect()
 
 
-def build_rig(config: RigConfig, seed: int = 0, garment_id: int | None = None) -> Rig:
-    context = RigContext(config=config, seed=seed, garment_id=garment_id)
+def build_rig(config: RigConfig, seed: int = 0, garment_id: int | None = None, garment_seed: int = 0) -> Rig:
+    context = RigContext(config=config, seed=seed, garment_id=garment_id, garment_seed=garment_seed)
     built = {kind: build_device(config.devices[kind], context) for kind in DEVICE_KINDS}
     return Rig(
         config=config,
