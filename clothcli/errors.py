@@ -41,3 +41,11 @@ class NotAvailableError(ClothError):
     """A command a later release fills in."""
 
     exit_code = 2
+
+
+class ModelError(ClothError):
+    """A model file is missing, not a clothcli checkpoint, or made for another schema, network or data."""
+
+
+class DatasetError(ClothError):
+    """A dataset to import is missing, of another layout, or its metadata is malformed (names file and field)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -19,6 +20,7 @@ from clothcli.errors import LabelError, SchemaError
 SUPPORTED_SCHEMA_VERSIONS = (1,)
 KINDS = ("ordinal", "categorical", "binary")
 DEFAULT_SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "properties.yaml"
+SCHEMA_ENV = "CLOTHCLI_SCHEMA"  # another schema file for every command (labels carry its hash)
 
 
 @dataclass(frozen=True)
@@ -120,8 +122,13 @@ def _norm(text: str) -> str:
 
 
 def load_schema(path: str | Path | None = None) -> Schema:
-    """Load and validate a schema file; every problem is a SchemaError naming the file and the field."""
-    schema_path = Path(path) if path is not None else DEFAULT_SCHEMA_PATH
+    """Load and validate a schema file; every problem is a SchemaError naming the file and the field.
+
+    With no path: $CLOTHCLI_SCHEMA if set, else the packaged schemas/properties.yaml.
+    """
+    if path is None:
+        path = os.environ.get(SCHEMA_ENV) or DEFAULT_SCHEMA_PATH
+    schema_path = Path(path)
     return _load_schema_cached(str(schema_path.resolve()))
 
 
@@ -144,7 +151,7 @@ def parse_schema(doc: object, path: str = "<schema>") -> Schema:
     if not isinstance(doc, dict):
         raise SchemaError(f"schema {path}: expected a mapping at the top level")
     version = doc.get("version")
-    if version not in SUPPORTED_SCHEMA_VERSIONS:
+    if isinstance(version, bool) or version not in SUPPORTED_SCHEMA_VERSIONS:
         raise SchemaError(
             f"schema {path}: unknown schema version {version!r} (this clothcli reads {SUPPORTED_SCHEMA_VERSIONS})"
         )
@@ -160,6 +167,8 @@ def parse_schema(doc: object, path: str = "<schema>") -> Schema:
         key, name, kind, classes = rp.get("key"), rp.get("name"), rp.get("kind"), rp.get("classes")
         if not isinstance(key, str) or not key:
             raise SchemaError(f"{where}: 'key' must be a non-empty string")
+        if name is not None and not isinstance(name, str):
+            raise SchemaError(f"{where} ({key}): 'name' must be a string")
         if key in seen:
             raise SchemaError(f"{where}: duplicate key {key!r}")
         seen.add(key)
@@ -173,6 +182,8 @@ def parse_schema(doc: object, path: str = "<schema>") -> Schema:
         for j, rc in enumerate(classes):
             if not isinstance(rc, dict) or not isinstance(rc.get("key"), str) or not isinstance(rc.get("name"), str):
                 raise SchemaError(f"{where} ({key}).classes[{j}]: needs string 'key' and 'name'")
+            if any(_norm(c.key) == _norm(rc["key"]) for c in parsed):
+                raise SchemaError(f"{where} ({key}).classes[{j}]: duplicate class key {rc['key']!r}")
             example = rc.get("example")
             parsed.append(PropertyClass(j, rc["key"], rc["name"], None if example is None else str(example)))
         props.append(Property(key, str(name or key), kind, tuple(parsed)))

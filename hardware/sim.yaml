@@ -46,6 +46,7 @@ devices:
       - [0.000000, 0.000000, 0.000000, 1.000000]
 sim:
   n_sensors: 5                # distinct simulated GelSight elastomers; one is chosen per session
+  gripper_approach_speed_mm_s: 200.0  # fingers close quickly until they meet the cloth, then at close_speed_mm_s
   faults:                     # per-iteration probabilities of injected faults (0 = off)
     gripper_timeout: 0.0
     gelsight_frame_drop: 0.0

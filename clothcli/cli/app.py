@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from clothcli import __version__
 from clothcli.cli import collect, data, explore, label, learn, review, rig, sim
@@ -48,9 +49,10 @@ for module in (collect, review, label, learn, explore, data, sim, rig):
 def run(argv: list[str] | None = None) -> int:
     """Run the CLI and return its exit code; ClothError becomes one line on stderr."""
     try:
-        app(args=argv, prog_name="clothcli", standalone_mode=False)
+        # standalone_mode=False: click hands back a `typer.Exit(code)` as the return value instead of raising
+        result = app(args=argv, prog_name="clothcli", standalone_mode=False)
     except ClothError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return exc.exit_code
     except KeyboardInterrupt:
         err_console.print("[yellow]interrupted[/]")
@@ -60,14 +62,26 @@ def run(argv: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("aborted")
         return 1
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
+    except Exception as exc:  # click usage errors: one line too, help only where nothing was given
+        if not isinstance(exc, _click_exception()):
+            raise
+        ctx = getattr(exc, "ctx", None)
+        if type(exc).__name__ == "NoArgsIsHelpError" or ctx is None:
             exc.show()
-            return exc.exit_code
-        raise
-    return 0
+        else:
+            err_console.print(f"[bold red]error:[/] {escape(exc.format_message())} (see {ctx.command_path} --help)",
+                              highlight=False, soft_wrap=True)
+        return exc.exit_code
+    return result if isinstance(result, int) else 0
+
+
+def _click_exception() -> type:
+    """Click's usage-error base: vendored inside typer since 0.2x, the `click` package before."""
+    try:
+        from typer._click.exceptions import ClickException
+    except ImportError:
+        from click import ClickException
+    return ClickException
 
 
 def main() -> None:

@@ -2,23 +2,166 @@
 
 from __future__ import annotations
 
-import typer
+import json
+from pathlib import Path
 
-from clothcli.cli.common import not_yet
+import typer
+from rich.table import Table
+
+from clothcli.cli.common import console, data_root
+from clothcli.errors import ClothError
+from clothcli.learn.models import ARCHS, DEFAULT_ARCH, NETWORKS, PAPER_ARCH
+from clothcli.learn.splits import SPLIT_MODES
+from clothcli.schema import load_schema
+
+COMBINE_METHODS = ("product", "mean")
 
 
 def register(app: typer.Typer) -> None:
     @app.command("train")
-    def train_cmd(ctx: typer.Context, network: str = typer.Argument(..., help="tactile | video | depth")) -> None:
-        """Train a network on the store."""
-        not_yet("train")
+    def train_cmd(
+        ctx: typer.Context,
+        network: str = typer.Argument(..., help="tactile (one image) | video (9 frames + LSTM) | depth (grip)"),
+        arch: str = typer.Option(DEFAULT_ARCH, "--arch",
+                                 help=f"{' | '.join(ARCHS)}; the paper: " +
+                                 ", ".join(f"{k} {v}" for k, v in PAPER_ARCH.items())),
+        epochs: int = typer.Option(30, "--epochs", help="Total epochs (with --resume: up to this many)."),
+        batch: int = typer.Option(32, "--batch", help="Batch size (per process under torchrun)."),
+        lr: float = typer.Option(0.01, "--lr", help="SGD learning rate (momentum 0.9)."),
+        device: str = typer.Option("auto", "--device", help="cpu | cuda | cuda:N | auto"),
+        out: Path | None = typer.Option(None, "--out", help="Output folder (default DATA/models/NETWORK)."),
+        resume: bool = typer.Option(False, "--resume", help="Continue the checkpoint in --out."),
+        pretrained: Path | None = typer.Option(None, "--pretrained", dir_okay=False,
+                                               help="Weights to start from: a torchvision VGG state dict "
+                                               "(ImageNet) or another clothcli model."),
+        seed: int = typer.Option(0, "--seed", help="Seed of the split, the shuffling and the augmentation."),
+        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        split: str = typer.Option("random", "--split", help=f"{' | '.join(SPLIT_MODES)} (icra18: the imported "
+                                  "dataset's own train/test garments)"),
+        split_file: Path | None = typer.Option(None, "--split-file", dir_okay=False,
+                                               help="Fix the split from a split.json (e.g. another model's)."),
+    ) -> None:
+        """Train a network on the store; `torchrun --nproc_per_node N .venv/bin/clothcli train ...` runs DDP."""
+        from clothcli.learn.ddp import env_from_torchrun
+        from clothcli.learn.train import TrainConfig, train
+
+        config = TrainConfig(network=network, arch=arch, epochs=epochs, batch=batch, lr=lr, seed=seed,
+                             workers=workers, device=device, split=split,
+                             split_file=str(split_file) if split_file else None,
+                             pretrained=str(pretrained) if pretrained else None)
+        root = data_root(ctx)
+        out_dir = out or (root / "models" / network)
+        result = train(root, out_dir, config, resume=resume, console=console)
+        if not env_from_torchrun().is_main:
+            return
+        table = Table(title=f"{arch} {network} model")
+        for col in ("epochs", "train / seen / unseen iterations", "last train loss", "seen accuracy (mean)",
+                    "trained s"):
+            table.add_column(col)
+        last = result.history[-1] if result.history else {}
+        table.add_row(str(last.get("epoch", "–")), " / ".join(str(result.counts.get(k, 0)) for k in
+                                                              ("train", "val", "test")),
+                      str(last.get("train_loss", "–")), str(last.get("val_acc", "–")), f"{result.trained_s:.1f}")
+        console.print(table)
+        console.print(f"model: {result.checkpoint}  (metrics: {result.checkpoint.parent / 'metrics.csv'})")
 
     @app.command("eval")
-    def eval_cmd(ctx: typer.Context, model: str = typer.Argument(...)) -> None:
-        """Evaluate a trained network: per-property accuracy on seen and unseen garments."""
-        not_yet("eval")
+    def eval_cmd(
+        ctx: typer.Context,
+        models: list[Path] = typer.Argument(..., help="Model files or training folders (e.g. image and video)."),
+        json_file: Path | None = typer.Option(None, "--json", dir_okay=False, help="Write the results as JSON."),
+        markdown: Path | None = typer.Option(None, "--markdown", dir_okay=False, help="Write Table II as Markdown."),
+        png: Path | None = typer.Option(None, "--png", dir_okay=False, help="Write a bar chart (PNG)."),
+        confusion: bool = typer.Option(False, "--confusion", help="Print the confusion matrices (unseen)."),
+        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N | auto"),
+    ) -> None:
+        """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II)."""
+        from rich.progress import Progress
+
+        from clothcli.learn.evaluate import evaluate_model, grip_rows, table_rows, to_json, to_markdown, to_png
+
+        schema = load_schema()
+        with Progress(console=console, transient=True) as bar:
+            evals = [evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar) for m in models]
+        for header, rows in (table_rows(evals), grip_rows(evals)):
+            if rows:
+                table = Table(*header, title="Property perception (Table II)" if header[0] == "Property" else
+                              "Grip-point selection")
+                for r in rows:
+                    table.add_row(*r)
+                console.print(table)
+        for e in evals:
+            console.print(f"{e.input} ({e.arch}, {e.epochs} epochs, trained {e.trained_s:.0f} s): "
+                          f"{e.counts['train']} train / {e.counts['val']} seen / {e.counts['test']} unseen")
+        if confusion:
+            for e in evals:
+                for s in e.scores["unseen"]:
+                    console.print(_confusion_table(e, s))
+        for path, text in ((json_file, to_json), (markdown, to_markdown)):
+            if path is not None:
+                path.write_text(text(evals))
+        if png is not None:
+            to_png(evals, png)
 
     @app.command("infer")
-    def infer_cmd(ctx: typer.Context, recording: list[str] = typer.Argument(...)) -> None:
-        """Predict the properties of a recording."""
-        not_yet("infer")
+    def infer_cmd(
+        ctx: typer.Context,
+        recordings: list[Path] = typer.Argument(..., help="Iteration files (.h5), session folders, GelSight "
+                                                "videos (.mp4/.avi)."),
+        model: Path = typer.Option(..., "--model", help="A model file or a training folder."),
+        as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
+        background: Path | None = typer.Option(None, "--background", dir_okay=False,
+                                               help="The sensor's no-contact image for a video file "
+                                               "(default: the video's first frame)."),
+        method: str = typer.Option("product", "--combine", help="Session: normalised product | mean."),
+    ) -> None:
+        """Every property's predicted class and probability, and the re-trial verdict (washing method ≥ 0.75)."""
+        from clothcli.learn.infer import infer_path, load_model
+
+        if method not in COMBINE_METHODS:
+            raise ClothError(f"--combine {method!r}: choose one of {', '.join(COMBINE_METHODS)}")
+        loaded = load_model(model, load_schema())
+        root = data_root(ctx)
+        results = [infer_path(loaded, _locate(p, root), background, method) for p in recordings]
+        if as_json:
+            typer.echo(json.dumps([{"source": r.source, "kind": r.kind,
+                                    "predictions": [p.to_dict() for p in r.predictions],
+                                    "combined": r.combined.to_dict() if r.combined else None}
+                                   for r in results], indent=1))
+            return
+        for r in results:
+            for p in r.predictions:
+                console.print(_prediction_table(p))
+            if r.combined is not None:
+                console.print(_prediction_table(r.combined, f"combined ({method}, {r.combined.combined_from} "
+                                                "iterations)"))
+
+
+def _locate(path: Path, root: Path) -> Path:
+    """As given, or relative to the dataset root (the catalog stores paths that way)."""
+    return path if path.exists() or not (root / path).exists() else root / path
+
+
+def _prediction_table(pred, title: str | None = None) -> Table:
+    table = Table("Property", "Predicted", "Probability", title=title or pred.source)
+    for p in pred.properties:
+        table.add_row(p.name, p.class_name, f"{p.probability:.2f}")
+    notes = []
+    if pred.contact is not None:
+        notes.append(f"contact: {'yes' if pred.contact else 'NO'} (max-contact frame {pred.max_contact_index})")
+    if pred.confident is not None:
+        notes.append("confident" if pred.confident else "not confident: re-try (washing method < 0.75)")
+    table.caption = "; ".join(notes)
+    return table
+
+
+def _confusion_table(e, score) -> Table:
+    from clothcli.schema import load_schema as _schema
+
+    classes = (["fail", "success"] if e.network == "depth"
+               else [c.key for c in _schema().get(score.key).classes])
+    table = Table("true \\ predicted", *classes, title=f"{e.input}: {e.names[score.key]} (unseen)")
+    for name, row in zip(classes, score.confusion):
+        table.add_row(name, *[str(v) for v in row])
+    return table

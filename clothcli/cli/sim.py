@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import typer
 
-from clothcli.cli.common import not_yet
+from clothcli.cli.collect import dataset_command
 
 sim_app = typer.Typer(help="The simulated rig: whole datasets, garments, renders.", no_args_is_help=True)
 
 
-@sim_app.command("dataset")
-def dataset_cmd(ctx: typer.Context) -> None:
-    """Collect a whole simulated dataset over many garments."""
-    not_yet("sim dataset")
+sim_app.command("dataset")(dataset_command)  # lives with `collect`: the same sessions, over many garments
 
 
 def register(app: typer.Typer) -> None:

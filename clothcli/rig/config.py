@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from clothcli.errors import RigConfigError
@@ -120,6 +121,56 @@ def _range(value: Any, where: str) -> tuple[float, float]:
     return lo, hi
 
 
+def parse_matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
+    """A nested list of finite numbers of exactly this shape (e.g. K 3x3, T 4x4)."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise RigConfigError(f"{where}: expected a {shape[0]}x{shape[1]} matrix of numbers") from None
+    if array.shape != shape:
+        raise RigConfigError(f"{where}: expected a {shape[0]}x{shape[1]} matrix, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise RigConfigError(f"{where}: matrix holds a non-finite number")
+    return array
+
+
+def parse_intrinsics(value: Any, where: str) -> np.ndarray:
+    """A pinhole camera matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels."""
+    K = parse_matrix(value, (3, 3), where)
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise RigConfigError(f"{where}: focal lengths fx, fy must be > 0 pixels")
+    if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0:
+        raise RigConfigError(f"{where}: camera matrix must be upper triangular with last row [0, 0, 1]")
+    return K
+
+
+def parse_rigid_transform(value: Any, where: str) -> np.ndarray:
+    """A 4x4 homogeneous rigid transform (rotation orthonormal with det +1, last row [0, 0, 0, 1]), metres."""
+    T = parse_matrix(value, (4, 4), where)
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
+        raise RigConfigError(f"{where}: last row must be [0, 0, 0, 1]")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-3) or np.linalg.det(R) < 0:
+        raise RigConfigError(f"{where}: the upper-left 3x3 block is not a rotation (orthonormal, det +1)")
+    return T
+
+
+def _check_device_params(kind: str, params: dict[str, Any], where: str) -> None:
+    """Fields that mean the same for every driver are checked at load time, so a typo never opens a device."""
+    for key, value in params.items():
+        at = f"{where}: devices.{kind}.{key}"
+        if key == "host" and (not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value)):
+            raise RigConfigError(f"{at}: expected a host name or IP address, got {value!r}")
+        if key == "port" and (isinstance(value, bool) or not isinstance(value, int) or not 0 < value < 65536):
+            raise RigConfigError(f"{at}: expected a TCP port 1-65535, got {value!r}")
+        if key in ("fps", "width", "height", "timeout_s", "frequency_hz"):
+            _number(value, at, positive=True)
+        if key == "K":
+            parse_intrinsics(value, at)
+        if key == "T_cam_to_world":
+            parse_rigid_transform(value, at)
+
+
 def parse_rig(doc: Any, path: str = "<rig>") -> RigConfig:
     where = f"rig file {path}"
     if not isinstance(doc, dict):
@@ -159,6 +210,7 @@ def parse_rig(doc: Any, path: str = "<rig>") -> RigConfig:
         if not isinstance(spec, dict) or not isinstance(spec.get("driver"), str):
             raise RigConfigError(f"{where}: devices.{kind} needs a 'driver' name")
         params = {k: v for k, v in spec.items() if k != "driver"}
+        _check_device_params(kind, params, where)
         devices[kind] = DeviceSpec(kind, spec["driver"], params)
     for kind in dev_doc:
         if kind not in DEVICE_KINDS:

@@ -8,6 +8,7 @@ modules are imported lazily, so an optional extra that is not installed only fai
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,6 +39,12 @@ class RigContext:
     garment_id: int | None = None
     garment_seed: int = 0  # the simulated garment generator's seed (catalog garments.sim_seed)
     shared: dict[str, Any] = field(default_factory=dict)
+
+    def clock_s(self) -> float:
+        """The rig's time base for host-side timestamps: the simulated World's clock when the rig has one (a real
+        gripper among simulated sensors), else the host's monotonic clock (what real drivers stamp with)."""
+        world = self.shared.get("world")
+        return float(world.clock_s) if world is not None else time.monotonic()
 
 
 def register(kind: str, driver: str) -> Callable[[Factory], Factory]:

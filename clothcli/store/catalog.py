@@ -221,20 +221,28 @@ class Catalog:
     # ---- labels --------------------------------------------------------------------------------
     def set_labels(self, garment_id: int, labels: dict[str, int], schema: Schema, kind: str = "person",
                    author: str = "") -> None:
+        self.set_labels_many({int(garment_id): labels}, schema, kind=kind, author=author)
+
+    def set_labels_many(self, labels_by_garment: dict[int, dict[str, int]], schema: Schema, kind: str = "person",
+                        author: str = "") -> None:
+        """Label several garments in ONE transaction (a CSV import): all or none. New garments are 'real'."""
         if kind not in LABEL_KINDS:
             raise CatalogError(f"label kind {kind!r} is not one of {LABEL_KINDS}")
-        if self.garment(garment_id) is None:
-            self.ensure_garment(garment_id, source="real")
-        now = utc_now()
+        now, who = utc_now(), author or _user()
         rows = [
-            (int(garment_id), key, int(idx), schema.get(key).classes[int(idx)].key, kind, author or _user(),
+            (int(garment_id), key, int(idx), schema.get(key).classes[int(idx)].key, kind, who,
              schema.version, schema.content_hash, now)
+            for garment_id, labels in labels_by_garment.items()
             for key, idx in labels.items()
         ]
+        garments = [(int(g), "real", "", None, None, now) for g in labels_by_garment]
 
         def insert() -> None:
             with self.conn:
                 self.conn.execute("BEGIN IMMEDIATE")
+                self.conn.executemany(
+                    "INSERT OR IGNORE INTO garments(garment_id, source, name, sim_seed, split, created_at) "
+                    "VALUES (?, ?, ?, ?, ?, ?)", garments)
                 self.conn.executemany(
                     "INSERT INTO labels(garment_id, property, class_index, class_key, kind, author, "
                     "schema_version, schema_hash, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -248,14 +256,18 @@ class Catalog:
 
         Labels made under another schema hash are ignored: their class indices may mean something else.
         """
-        out: dict[str, int] = {}
+        return {key: int(row["class_index"]) for key, row in self.label_rows(garment_id, schema, kinds).items()}
+
+    def label_rows(self, garment_id: int, schema: Schema,
+                   kinds: tuple[str, ...] = LABEL_KINDS) -> dict[str, dict[str, Any]]:
+        """The label row behind each current label (kind, author, time), same precedence as `labels`."""
+        out: dict[str, dict[str, Any]] = {}
         for kind in reversed([k for k in LABEL_KINDS if k in kinds]):
             for row in self.conn.execute(
-                "SELECT property, class_index FROM labels WHERE garment_id = ? AND kind = ? AND schema_hash = ? "
-                "ORDER BY id",
+                "SELECT * FROM labels WHERE garment_id = ? AND kind = ? AND schema_hash = ? ORDER BY id",
                 (int(garment_id), kind, schema.content_hash),
             ):
-                out[row["property"]] = int(row["class_index"])
+                out[row["property"]] = dict(row)
         return out
 
     def label_kinds(self, garment_id: int) -> set[str]:
@@ -268,16 +280,17 @@ class Catalog:
 
     # ---- sessions ------------------------------------------------------------------------------
     def create_session(self, session_id: str, garment_id: int, kind: str, rig_name: str, seed: int | None,
-                       sensor_id: str, planned_iterations: int | None, config: dict[str, Any]) -> None:
+                       sensor_id: str, planned_iterations: int | None, config: dict[str, Any],
+                       started_at: str | None = None) -> None:
         self._write(
             "INSERT INTO sessions(session_id, garment_id, kind, rig_name, seed, sensor_id, planned_iterations, "
             "status, config_json, started_at) VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?)",
             (session_id, int(garment_id), kind, rig_name, seed, sensor_id, planned_iterations,
-             json.dumps(config, default=str), utc_now()),
+             json.dumps(config, default=str), started_at or utc_now()),
         )
 
-    def set_session_status(self, session_id: str, status: str) -> None:
-        finished = utc_now() if status != "running" else None
+    def set_session_status(self, session_id: str, status: str, finished_at: str | None = None) -> None:
+        finished = (finished_at or utc_now()) if status != "running" else None
         self._write("UPDATE sessions SET status = ?, finished_at = ? WHERE session_id = ?",
                     (status, finished, session_id))
 
@@ -304,18 +317,40 @@ class Catalog:
     def session_dir(self, garment_id: int, session_id: str) -> Path:
         return self.root / RECORDINGS_DIR / f"g{int(garment_id):04d}" / session_id
 
-    def add_iteration(self, rec: Any, path: Path) -> int:
-        """Index a finished iteration file (an IterationRecord and where it lies). Idempotent by path."""
+    def add_iteration(self, rec: Any, path: Path, n_frames: int | None = None) -> int:
+        """Index a finished iteration file (an IterationRecord and where it lies). Idempotent by path.
+
+        `n_frames` is for a record read without its frames (reindex); by default `rec.n_frames`.
+        """
         rel = str(Path(path).resolve().relative_to(self.root.resolve()))
         self._write(
             "INSERT OR IGNORE INTO iterations(session_id, iteration_index, garment_id, path, contact, contact_score, "
             "outcome, n_frames, sensor_id, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (rec.session_id, int(rec.iteration_index), int(rec.garment_id), rel, int(bool(rec.contact)),
-             float(rec.contact_score), rec.outcome, int(rec.n_frames), rec.sensor_id, rec.started_at,
-             rec.finished_at),
+             float(rec.contact_score), rec.outcome, int(rec.n_frames if n_frames is None else n_frames),
+             rec.sensor_id, rec.started_at, rec.finished_at),
         )
         row = self.conn.execute("SELECT id FROM iterations WHERE path = ?", (rel,)).fetchone()
+        if row is None:  # the insert was ignored: SESSION/INDEX is taken by another file
+            raise CatalogError(f"iteration {rec.iteration_id} is already indexed for another file than {rel}")
         return int(row[0])
+
+    def update_iteration_index(self, iteration_id: int, rec: Any, n_frames: int) -> None:
+        """Make an index row agree with its file (the file is the truth); its id, and so its reviews, stay."""
+        try:
+            self._update_iteration_index(iteration_id, rec, n_frames)
+        except sqlite3.IntegrityError:
+            raise CatalogError(f"iteration {rec.iteration_id} is already indexed for another file") from None
+
+    def _update_iteration_index(self, iteration_id: int, rec: Any, n_frames: int) -> None:
+        self._write(
+            "UPDATE iterations SET session_id = ?, iteration_index = ?, garment_id = ?, contact = ?, "
+            "contact_score = ?, outcome = ?, n_frames = ?, sensor_id = ?, started_at = ?, finished_at = ? "
+            "WHERE id = ?",
+            (rec.session_id, int(rec.iteration_index), int(rec.garment_id), int(bool(rec.contact)),
+             float(rec.contact_score), rec.outcome, int(n_frames), rec.sensor_id, rec.started_at,
+             rec.finished_at, int(iteration_id)),
+        )
 
     def iterations(self, garment_id: int | None = None, session_id: str | None = None) -> list[IterationRow]:
         where, params = [], []
@@ -335,7 +370,10 @@ class Catalog:
             row = self.conn.execute(_ITER_SELECT + " WHERE i.id = ?", (int(text),)).fetchone()
         elif text.endswith(".h5"):
             p = Path(text)
-            rel = str(p.resolve().relative_to(self.root.resolve())) if p.is_absolute() or p.exists() else text
+            try:
+                rel = str(p.resolve().relative_to(self.root.resolve())) if p.is_absolute() or p.exists() else text
+            except ValueError:  # a file outside the dataset root is not in this catalog
+                raise CatalogError(f"{text}: not under the dataset root {self.root}") from None
             row = self.conn.execute(_ITER_SELECT + " WHERE i.path = ?", (rel,)).fetchone()
         elif "/" in text and text.rsplit("/", 1)[1].isdigit():
             session_id, index = text.rsplit("/", 1)
@@ -351,8 +389,16 @@ class Catalog:
         return self.root / row.path
 
     def remove_iteration_index(self, iteration_id: int) -> None:
-        """Drop an index row whose file is gone (used by reindex); its reviews stay in history."""
-        self._write("DELETE FROM iterations WHERE id = ?", (int(iteration_id),))
+        """Drop an index row whose file is gone (used by reindex); its reviews stay in history.
+
+        The reviews' foreign key would refuse the delete, so it is lifted for this one statement; ids are
+        AUTOINCREMENT and never reused, so a kept review can never attach to another iteration.
+        """
+        self.conn.execute("PRAGMA foreign_keys = OFF")
+        try:
+            self._write("DELETE FROM iterations WHERE id = ?", (int(iteration_id),))
+        finally:
+            self.conn.execute("PRAGMA foreign_keys = ON")
 
     # ---- reviews -------------------------------------------------------------------------------
     def add_review(self, iteration_id: int, verdict: str, source: str = "person", author: str = "",
@@ -363,6 +409,34 @@ class Catalog:
             "INSERT INTO reviews(iteration_id, verdict, source, author, note, created_at) VALUES (?, ?, ?, ?, ?, ?)",
             (int(iteration_id), verdict, source, author or _user(), note, utc_now()),
         )
+
+    def add_reviews(self, reviews: list[tuple[int, str, str, str, str]]) -> None:
+        """Record (iteration_id, verdict, source, author, note) verdicts in ONE transaction: all or none."""
+        for _, verdict, *_rest in reviews:
+            if verdict not in VERDICTS:
+                raise CatalogError(f"verdict {verdict!r} is not one of {', '.join(VERDICTS)}")
+        now, user = utc_now(), _user()
+        rows = [(int(i), v, src, author or user, note, now) for i, v, src, author, note in reviews]
+
+        def insert() -> None:
+            with self.conn:
+                self.conn.execute("BEGIN IMMEDIATE")
+                self.conn.executemany(
+                    "INSERT INTO reviews(iteration_id, verdict, source, author, note, created_at) "
+                    "VALUES (?, ?, ?, ?, ?, ?)", rows)
+
+        _retry(insert)
+
+    def review_counts(self, garment_id: int | None = None, session_id: str | None = None) -> dict[str, int]:
+        """Iterations by review state ('valid', 'invalid', 'unreviewed') and by `effective_valid`."""
+        rows = self.iterations(garment_id=garment_id, session_id=session_id)
+        counts = {"valid": 0, "invalid": 0, "unreviewed": 0}
+        for row in rows:
+            counts[row.review_state] += 1
+        counts["effective_valid"] = sum(r.effective_valid for r in rows)
+        counts["effective_invalid"] = len(rows) - counts["effective_valid"]
+        counts["total"] = len(rows)
+        return counts
 
     def review_history(self, iteration_id: int) -> list[dict[str, Any]]:
         return [dict(r) for r in self.conn.execute(

@@ -89,8 +89,15 @@ def _validate(rec: IterationRecord) -> None:
             raise RecordingError(f"background_rgb must be uint8 {f.shape[1:]}, got {rec.background_rgb.shape}")
 
 
+try:  # ISA-L writes the same zlib stream as zlib at levels 1-3, about five times faster
+    from isal import isal_zlib as _isal_zlib
+except ImportError:  # pragma: no cover - isal is a dependency; zlib is the fallback
+    _isal_zlib = None
+
+
 def _compress_frame(frame: np.ndarray, level: int) -> bytes:
-    return zlib.compress(np.ascontiguousarray(frame).tobytes(), level)
+    codec = _isal_zlib if _isal_zlib is not None and 1 <= level <= 3 else zlib
+    return codec.compress(np.ascontiguousarray(frame).tobytes(), level)
 
 
 def write_iteration(
@@ -146,8 +153,10 @@ def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -
     gs = h5.create_group("gelsight")
     gs.attrs.update({"sensor_id": rec.sensor_id, "fps": float(rec.fps)})
     t, height, width, _ = rec.frames_rgb.shape
+    # maxshape's unlimited first axis lets a zero-frame iteration (a fault before the closure) keep the
+    # same one-frame chunks: HDF5 refuses a chunk larger than a fixed-size dataset.
     frames = gs.create_dataset(
-        "frames", shape=rec.frames_rgb.shape, dtype=np.uint8,
+        "frames", shape=rec.frames_rgb.shape, maxshape=(None, height, width, 3), dtype=np.uint8,
         chunks=(1, max(height, 1), max(width, 1), 3), compression="gzip", compression_opts=level,
     )
     frames.attrs["unit"] = "8-bit RGB"
@@ -215,7 +224,40 @@ def read_iteration(path: str | Path, frames: bool = True) -> IterationRecord:
     h5 = _open(p)
     try:
         return _read_from(h5, frames)
-    except (KeyError, OSError, ValueError) as exc:
+    except (KeyError, OSError, ValueError, RuntimeError, TypeError) as exc:
+        raise RecordingError(f"{p}: damaged recording ({exc})") from None
+    finally:
+        h5.close()
+
+
+def frame_count(path: str | Path) -> int:
+    """How many GelSight frames the file holds, without decoding any (read_iteration(frames=False) gives 0)."""
+    p = Path(path)
+    h5 = _open(p)
+    try:
+        return int(h5["gelsight/frames"].shape[0])
+    except (KeyError, OSError, ValueError, RuntimeError) as exc:
+        raise RecordingError(f"{p}: damaged recording ({exc})") from None
+    finally:
+        h5.close()
+
+
+def verify_frames(path: str | Path, every_frame: bool = False) -> int:
+    """Decode the first and last frame (truncation shows there), or every frame; returns the frame count.
+
+    Raises RecordingError when a chunk is missing or does not decompress.
+    """
+    p = Path(path)
+    h5 = _open(p)
+    try:
+        frames = h5["gelsight/frames"]
+        n = int(frames.shape[0])
+        indices = range(n) if every_frame else sorted({0, n - 1} if n else set())
+        for i in indices:
+            frames[i]
+        h5["gelsight/background"][()]
+        return n
+    except (KeyError, OSError, ValueError, RuntimeError) as exc:
         raise RecordingError(f"{p}: damaged recording ({exc})") from None
     finally:
         h5.close()

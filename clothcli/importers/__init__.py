@@ -1,0 +1,1 @@
+"""Importers that bring published datasets into the store (recordings + catalog rows)."""

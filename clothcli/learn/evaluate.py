@@ -1,0 +1,198 @@
+"""The paper's Table II for this data: per-property accuracy on seen (validation) and unseen (test)
+garments beside chance, with confusion matrices; for the depth network (Sec. V-B) its grip-success
+accuracy against chance and the success rate of the grips it would choose against a random choice.
+
+Seen/unseen come from the split saved in the model, applied to the catalog as it is now.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from torch.utils.data import DataLoader
+
+from clothcli.learn import ddp
+from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
+from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, collect_samples, make_dataset, worker_init
+from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
+from clothcli.learn.splits import Split
+from clothcli.learn.train import labelled, partition
+from clothcli.schema import Schema
+from clothcli.store.catalog import Catalog
+
+SETS = {"seen": "val", "unseen": "test"}
+INPUT_NAME = {"tactile": "image", "video": "video", "depth": "depth"}
+
+
+@dataclass
+class GripScore:
+    """Depth network on one set: accuracy, and success rates of choosing grips by its score."""
+
+    n: int
+    accuracy: float | None
+    chance: float  # 0.5: a binary guess
+    random_choice: float | None  # success rate of a grip chosen at random (the set's base rate)
+    network_choice: float | None  # success rate among the grips the network predicts to succeed
+    top_quarter: float | None  # success rate of the quarter of grips the network scores highest
+
+
+@dataclass
+class ModelEval:
+    path: str
+    network: str
+    arch: str
+    input: str  # 'image', 'video', 'depth': the column name in Table II
+    trained_s: float
+    epochs: int
+    counts: dict[str, int]
+    chance: dict[str, float]
+    names: dict[str, str]
+    scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
+    grip: dict[str, GripScore] = field(default_factory=dict)
+
+    def accuracy(self, set_name: str, key: str) -> float | None:
+        return next((s.accuracy for s in self.scores[set_name] if s.key == key), None)
+
+    def to_dict(self) -> dict[str, Any]:
+        doc = asdict(self)
+        for set_name in self.scores:
+            doc[f"mean_accuracy_{set_name}"] = mean_accuracy(self.scores[set_name])
+        return doc
+
+
+def grip_score(probs: np.ndarray, targets: np.ndarray) -> GripScore:
+    if len(targets) == 0:
+        return GripScore(0, None, 0.5, None, None, None)
+    success = targets.astype(bool)
+    p = probs[:, 1]
+    chosen = p >= 0.5
+    top = np.argsort(-p, kind="stable")[: max(1, len(p) // 4)]
+    return GripScore(
+        n=int(len(targets)), accuracy=float((chosen == success).mean()), chance=0.5,
+        random_choice=float(success.mean()),
+        network_choice=float(success[chosen].mean()) if chosen.any() else None,
+        top_quarter=float(success[top].mean()),
+    )
+
+
+def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: int = 0, device: str = "cpu",
+                   batch: int = 32, progress=None) -> ModelEval:
+    path = resolve_model_path(model_path)
+    doc = load_checkpoint(path)
+    check_schema(doc, schema, path)
+    model = model_from_checkpoint(doc)
+    torch_device = ddp.resolve_device(device, ddp.DistEnv())
+    model.to(torch_device)
+    network, keys, sizes = doc["network"], list(doc["head_keys"]), list(doc["head_sizes"])
+    with Catalog.open(root, create=False) as catalog:
+        samples = labelled(collect_samples(catalog, schema, network))
+    parts = partition(samples, Split.from_dict(doc["split"]))
+    contact = None
+    if network != "depth":
+        contact = ContactIndex(path.parent / CONTACT_INDEX_FILE)
+        contact.ensure(root, [s.path for s in parts["val"] + parts["test"]], workers, progress)
+    if network == "depth":
+        chance, names = {keys[0]: 0.5}, {keys[0]: "Grip success"}
+    else:
+        chance = {p.key: p.chance for p in schema.properties}
+        names = {p.key: p.name for p in schema.properties}
+    result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
+                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {})
+    for set_name, role in SETS.items():
+        dataset = make_dataset(network, root, parts[role], contact, tuple(doc["input_hw"]), False, 0)
+        loader = DataLoader(dataset, batch_size=batch, num_workers=workers, worker_init_fn=worker_init)
+        probs, targets = predict(model, loader, torch_device, keys)
+        result.scores[set_name] = score_all(probs, targets, keys, sizes)
+        if network == "depth":
+            result.grip[set_name] = grip_score(probs[keys[0]], targets[:, 0] if len(targets) else targets)
+    return result
+
+
+# ---- rendering: Table II as rows, JSON, Markdown, PNG -------------------------------------------------
+
+def _fmt(value: float | None) -> str:
+    return "–" if value is None else f"{value:.2f}"
+
+
+def table_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:
+    """Table II's layout: property, chance, then seen columns and unseen columns, one per model."""
+    tactile = [e for e in evals if e.network != "depth"]
+    header = ["Property", "Chance"]
+    header += [f"Seen {e.input}" for e in tactile] + [f"Unseen {e.input}" for e in tactile]
+    rows: list[list[str]] = []
+    if tactile:
+        for key, name in tactile[0].names.items():
+            row = [name, _fmt(tactile[0].chance[key])]
+            row += [_fmt(e.accuracy("seen", key)) for e in tactile]
+            row += [_fmt(e.accuracy("unseen", key)) for e in tactile]
+            rows.append(row)
+        rows.append(["Mean", _fmt(float(np.mean(list(tactile[0].chance.values()))))]
+                    + [_fmt(mean_accuracy(e.scores["seen"])) for e in tactile]
+                    + [_fmt(mean_accuracy(e.scores["unseen"])) for e in tactile])
+    return header, rows
+
+
+def grip_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:
+    header = ["Depth model", "Set", "n", "Accuracy", "Chance", "Random choice", "Network choice", "Top quarter"]
+    rows = []
+    for e in evals:
+        for set_name, g in e.grip.items():
+            rows.append([Path(e.path).parent.name or e.path, set_name, str(g.n), _fmt(g.accuracy), _fmt(g.chance),
+                         _fmt(g.random_choice), _fmt(g.network_choice), _fmt(g.top_quarter)])
+    return header, rows
+
+
+def to_markdown(evals: list[ModelEval]) -> str:
+    out: list[str] = []
+    for header, rows in (table_rows(evals), grip_rows(evals)):
+        if not rows:
+            continue
+        out.append("| " + " | ".join(header) + " |")
+        out.append("|" + "|".join("---" for _ in header) + "|")
+        out += ["| " + " | ".join(r) + " |" for r in rows]
+        out.append("")
+    counts = "; ".join(f"{e.input} ({e.arch}): {e.counts['train']} train / {e.counts['val']} seen / "
+                       f"{e.counts['test']} unseen iterations, {e.epochs} epochs, trained {e.trained_s:.0f} s"
+                       for e in evals)
+    out.append(counts)
+    return "\n".join(out) + "\n"
+
+
+def to_json(evals: list[ModelEval]) -> str:
+    return json.dumps([e.to_dict() for e in evals], indent=1)
+
+
+def to_png(evals: list[ModelEval], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tactile = [e for e in evals if e.network != "depth"]
+    if tactile:
+        keys = list(tactile[0].names)
+        bars = [("chance", [tactile[0].chance[k] for k in keys])]
+        for set_name in SETS:
+            bars += [(f"{set_name} {e.input}", [e.accuracy(set_name, k) or 0.0 for k in keys]) for e in tactile]
+        labels = [tactile[0].names[k] for k in keys]
+    else:
+        labels = ["accuracy", "chance", "random choice", "network choice"]
+        bars = [(set_name, [g.accuracy or 0.0, g.chance, g.random_choice or 0.0, g.network_choice or 0.0])
+                for e in evals for set_name, g in e.grip.items()]
+    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(labels) + 2), 4), dpi=110)
+    width = 0.8 / max(len(bars), 1)
+    x = np.arange(len(labels))
+    for i, (name, values) in enumerate(bars):
+        ax.bar(x + (i - (len(bars) - 1) / 2) * width, values, width, label=name)
+    ax.set_xticks(x, labels, rotation=30, ha="right")
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("accuracy")
+    ax.legend(fontsize=8)
+    ax.set_title("Property perception on seen and unseen garments" if tactile else "Grip success")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

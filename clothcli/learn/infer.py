@@ -1,0 +1,226 @@
+"""Inference: a trained model on one iteration file, a session folder, or a GelSight video.
+
+Library entry points (used by the closed-loop explorer):
+- `load_model(path, schema)` → `LoadedModel`, refusing a model trained under another schema;
+- `predict_frames(model, frames, background)` → `Prediction` (every property's class and probability,
+  plus the paper's re-trial verdict: confident when the washing method's top probability ≥ 0.75);
+- `score_patches(model, patches)` → grip-success probability of each depth patch (the depth network).
+
+A session's iterations combine by the normalised product of their probabilities (independent touches
+of the same garment: Bayes with a flat prior); `combine(..., method="mean")` averages instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from clothcli.errors import ModelError, RecordingError
+from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
+from clothcli.learn.models import DEPTH_HEAD
+from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
+from clothcli.perception.contact import judge_contact
+from clothcli.perception.frames import sequence_indices
+from clothcli.schema import Schema, load_schema
+from clothcli.store.recording import iteration_filename, open_iteration
+
+CONFIDENCE_PROPERTY = "washing_method"
+CONFIDENCE_THRESHOLD = 0.75
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
+GRIP_CLASSES = ("fail", "success")
+
+
+@dataclass
+class LoadedModel:
+    model: torch.nn.Module
+    network: str
+    arch: str
+    input_hw: tuple[int, int]
+    keys: list[str]
+    schema: Schema
+    path: str
+
+
+@dataclass
+class PropertyPrediction:
+    key: str
+    name: str
+    class_index: int
+    class_name: str
+    probability: float
+    probabilities: list[float]
+
+
+@dataclass
+class Prediction:
+    source: str
+    properties: list[PropertyPrediction]
+    contact: bool | None = None  # the automatic contact verdict of the frames (None for a combined prediction)
+    max_contact_index: int | None = None
+    n_frames: int = 0
+    combined_from: int = 0
+    confident: bool | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        top = next((p.probability for p in self.properties if p.key == CONFIDENCE_PROPERTY), None)
+        self.confident = None if top is None else bool(top >= CONFIDENCE_THRESHOLD)
+
+    def get(self, key: str) -> PropertyPrediction:
+        return next(p for p in self.properties if p.key == key)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def load_model(path: str | Path, schema: Schema | None = None) -> LoadedModel:
+    p = resolve_model_path(path)
+    doc = load_checkpoint(p)
+    schema = schema or load_schema()
+    check_schema(doc, schema, p)
+    return LoadedModel(model_from_checkpoint(doc), doc["network"], doc["arch"], tuple(doc["input_hw"]),
+                       list(doc["head_keys"]), schema, str(p))
+
+
+def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str, **extra) -> Prediction:
+    props = []
+    for key in model.keys:
+        p = np.asarray(probs[key], np.float64)
+        best = int(p.argmax())
+        if key == DEPTH_HEAD:
+            name, class_name = "Grip success", GRIP_CLASSES[best]
+        else:
+            prop = model.schema.get(key)
+            name, class_name = prop.name, prop.classes[best].name
+        props.append(PropertyPrediction(key, name, best, class_name, float(p[best]), [float(v) for v in p]))
+    return Prediction(source, props, **extra)
+
+
+@torch.no_grad()
+def _forward(model: LoadedModel, x: np.ndarray) -> dict[str, np.ndarray]:
+    out = model.model(torch.from_numpy(np.ascontiguousarray(x, np.float32)))
+    return {k: torch.softmax(v.float(), 1).numpy() for k, v in out.items()}
+
+
+def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarray, source: str = "frames"
+                   ) -> Prediction:
+    """A GelSight video (T, H, W, 3) uint8 and its no-contact background → the tactile prediction."""
+    if model.network == "depth":
+        raise ModelError(f"{model.path} is a depth (grip-success) model; tactile prediction needs a tactile "
+                         "or video model")
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or len(frames) == 0:
+        raise RecordingError(f"{source}: no GelSight frames to predict from")
+    if np.asarray(background).shape != frames.shape[1:]:
+        raise RecordingError(f"{source}: background is {np.asarray(background).shape[:2]}, frames are "
+                             f"{frames.shape[1:3]}; they must come from the same sensor")
+    verdict = judge_contact(frames, background)
+    index = max(verdict.max_contact_index, 0)
+    if model.network == "video":
+        x = tactile_sequence(frames[sequence_indices(index, len(frames))], background, model.input_hw)[None]
+    else:
+        x = tactile_input(frames[index], background, model.input_hw)[None]
+    probs = {k: v[0] for k, v in _forward(model, x).items()}
+    return _to_prediction(model, probs, source, contact=verdict.contact, max_contact_index=index,
+                          n_frames=len(frames))
+
+
+def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
+    """Depth patches (N, P, P) heights in metres, NaN unknown → P(grip succeeds), shape (N,)."""
+    if model.network != "depth":
+        raise ModelError(f"{model.path} is a {model.network} model; scoring grip points needs a depth model")
+    if len(patches) == 0:
+        return np.zeros(0, np.float32)
+    x = np.stack([depth_input(p, model.input_hw[0]) for p in patches])
+    return _forward(model, x)[DEPTH_HEAD][:, 1].astype(np.float32)
+
+
+def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
+    h5 = open_iteration(path)
+    try:
+        if model.network == "depth":
+            p = float(score_patches(model, [h5["depth/patch_m"][()]])[0])
+            return _to_prediction(model, {DEPTH_HEAD: np.array([1 - p, p])}, str(path))
+        return predict_frames(model, h5["gelsight/frames"][()], h5["gelsight/background"][()], str(path))
+    except (KeyError, OSError) as exc:
+        raise RecordingError(f"{path}: damaged recording ({exc})") from None
+    finally:
+        h5.close()
+
+
+def _read_image_rgb(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise RecordingError(f"{path}: not a readable image")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_video_rgb(path: str | Path) -> np.ndarray:
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            frames.append(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+    finally:
+        cap.release()
+    if not frames:
+        raise RecordingError(f"{path}: not a readable video (no frames decoded)")
+    return np.stack(frames)
+
+
+def predict_video(model: LoadedModel, path: str | Path, background: str | Path | None = None) -> Prediction:
+    """A GelSight video file; without `background`, its first frame is taken as the no-contact frame
+    (a closure starts with the gel free)."""
+    frames = read_video_rgb(path)
+    bg = _read_image_rgb(Path(background)) if background else frames[0]
+    return predict_frames(model, frames, bg, str(path))
+
+
+def combine(predictions: list[Prediction], model: LoadedModel, source: str, method: str = "product") -> Prediction:
+    """One prediction from several iterations of a garment; iterations without contact are left out
+    unless none had contact."""
+    used = [p for p in predictions if p.contact] or predictions
+    probs = {}
+    for key in model.keys:
+        stack = np.array([p.get(key).probabilities for p in used], np.float64)
+        if method == "mean":
+            probs[key] = stack.mean(0)
+        else:
+            log = np.log(np.clip(stack, 1e-12, None)).sum(0)
+            e = np.exp(log - log.max())
+            probs[key] = e / e.sum()
+    return _to_prediction(model, probs, source, combined_from=len(used))
+
+
+def session_files(folder: Path) -> list[Path]:
+    files = sorted(folder.glob("iter_*.h5"))
+    if not files:
+        raise RecordingError(f"{folder}: no iteration files ({iteration_filename(0)}, ...) in this folder")
+    return files
+
+
+@dataclass
+class InferResult:
+    source: str
+    kind: str  # 'iteration', 'session', 'video'
+    predictions: list[Prediction]
+    combined: Prediction | None = None
+
+
+def infer_path(model: LoadedModel, path: str | Path, background: str | Path | None = None,
+               method: str = "product") -> InferResult:
+    p = Path(path)
+    if p.is_dir():
+        preds = [predict_iteration(model, f) for f in session_files(p)]
+        return InferResult(str(p), "session", preds, combine(preds, model, str(p), method))
+    if p.suffix.lower() in VIDEO_SUFFIXES:
+        if not p.exists():
+            raise RecordingError(f"{p}: no such video")
+        return InferResult(str(p), "video", [predict_video(model, p, background)])
+    return InferResult(str(p), "iteration", [predict_iteration(model, p)])

@@ -1,0 +1,176 @@
+"""Grip physics: what the fingers close on, and the width/force of a constant-speed closure.
+
+Given the fingertip pose and the scene, the cloth profile between the fingers decides the outcome:
+- miss: nothing rises above the fingertips between the fingers (they straddle no fold, or only grazed it);
+- slip: a fold is caught but slides out as the force rises (low or wide fold, bad angle to the fold,
+  low friction, and chance);
+- hold: the doubled fabric is squeezed until the force limit.
+The doubled layer (2 × thickness) meets the fingers at its uncompressed width; the force then rises as
+the fabric compresses (compliance) in series with the elastomer, so thick soft cloth takes many frames
+and thin cloth few.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from clothcli.rig.protocols import Pose
+from clothcli.sim.scene import Scene
+
+GEL_TRAVEL_AT_20N_MM = 0.9  # elastomer + finger give at 20 N (power 2/3, Hertz-like)
+MIN_ENGAGEMENT_MM = 1.5  # cloth less than this above the fingertips is pushed away, not caught
+SAMPLE_STEP_MM = 0.5
+
+
+@dataclass(frozen=True)
+class GripOutcome:
+    kind: str  # "hold", "slip" or "miss"
+    engagement_mm: float  # cloth crest above the fingertips
+    fold_width_mm: float  # width of the cloth above the fingertips, along the closing axis
+    angle_to_fold_rad: float  # 0 = closing straight across the fold
+    fold_direction_rad: float  # along the fold, world frame
+    fold_height_mm: float
+    contact_width_mm: float  # gripper width at which the doubled fabric is met
+    slip_force_n: float  # force at which a slipping fold lets go (inf when it holds)
+    hold_probability: float
+    force_grid_n: np.ndarray  # force law: force at each compression in compression_grid_mm
+    compression_grid_mm: np.ndarray
+
+    def force_at(self, width_mm: float) -> float:
+        """Force at a finger width, before any slip (0 before the fabric is met)."""
+        if self.kind == "miss":
+            return 0.0
+        squeeze = self.contact_width_mm - width_mm
+        if squeeze <= 0:
+            return 0.0
+        return float(np.interp(squeeze, self.compression_grid_mm, self.force_grid_n))
+
+    def width_at_force(self, force_n: float) -> float:
+        return float(self.contact_width_mm - np.interp(force_n, self.force_grid_n, self.compression_grid_mm))
+
+
+def force_law(thickness_mm: float, compliance: float, max_force_n: float) -> tuple[np.ndarray, np.ndarray]:
+    """Compression (mm) of doubled fabric + elastomer at each force, tabulated (monotone, for inversion)."""
+    force = np.linspace(0.0, max(max_force_n, 1.0) * 1.5, 256)
+    compressible_mm = 2.0 * thickness_mm * (0.2 + 0.45 * compliance)
+    f0_n = 1.5 + 9.0 * (1.0 - compliance)  # soft cloth gives early
+    cloth = compressible_mm * (1.0 - np.exp(-force / f0_n))
+    gel = GEL_TRAVEL_AT_20N_MM * (force / 20.0) ** (2.0 / 3.0)
+    return force, cloth + gel
+
+
+def _wrap_half_pi(angle: float) -> float:
+    """|angle| folded into [0, π/2]: the angle between two undirected lines."""
+    a = abs(math.remainder(angle, math.pi))
+    return min(a, math.pi - a)
+
+
+def decide_grip(scene: Scene, pose: Pose, open_width_mm: float, force_limit_n: float,
+                rng: np.random.Generator) -> GripOutcome:
+    garment = scene.garment
+    c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    half = max(open_width_mm, 1.0) / 2.0
+    offsets_mm = np.arange(-half, half + 1e-9, SAMPLE_STEP_MM)
+    xs, ys = pose.x_m + offsets_mm * 1e-3 * c, pose.y_m + offsets_mm * 1e-3 * s
+    profile_mm = scene.height_at(xs, ys) * 1e3
+    above = profile_mm - pose.z_m * 1e3
+    crest = int(np.argmax(above))
+    engagement = float(above[crest])
+    forces, compression = force_law(garment.thickness_mm, garment.compliance, force_limit_n)
+    width_above = float((above > 0).sum() * SAMPLE_STEP_MM)
+    x_c, y_c = float(xs[crest]), float(ys[crest])
+    fold = scene.dominant_fold(x_c, y_c)
+    if fold is not None:
+        fold_dir, fold_h = fold.direction_rad, fold.height_m * 1e3
+        steepness = fold.height_m / (fold.half_width_m * 2.0)
+    else:  # flat cloth: the ridge direction is whatever the local slope says
+        fold_dir, fold_h, steepness = pose.yaw_rad + math.pi / 2, 0.0, 0.05
+    angle = _wrap_half_pi(pose.yaw_rad - (fold_dir + math.pi / 2))
+    contact_width = min(open_width_mm, 2.0 * garment.thickness_mm + 0.2)
+    common = dict(engagement_mm=engagement, fold_width_mm=width_above, angle_to_fold_rad=angle,
+                  fold_direction_rad=fold_dir, fold_height_mm=fold_h, contact_width_mm=contact_width,
+                  force_grid_n=forces, compression_grid_mm=compression)
+    if engagement < MIN_ENGAGEMENT_MM:  # nothing between the fingers, or only grazed
+        return GripOutcome(kind="miss", slip_force_n=0.0, hold_probability=0.0, **common)
+    score = (1.1 * (min(engagement, 12.0) - 4.0) / 3.0
+             + 2.5 * (min(steepness, 1.5) - 0.35)
+             - 6.0 * (angle / (math.pi / 2)) ** 2
+             + 2.5 * (garment.friction - 0.5)
+             + 0.6)
+    p_hold = 1.0 / (1.0 + math.exp(-score))
+    if rng.random() < p_hold:
+        return GripOutcome(kind="hold", slip_force_n=math.inf, hold_probability=p_hold, **common)
+    slip_force = float(force_limit_n * rng.uniform(0.04, 0.3))
+    return GripOutcome(kind="slip", slip_force_n=slip_force, hold_probability=p_hold, **common)
+
+
+@dataclass(frozen=True)
+class Closure:
+    """One closure: a quick approach until the fingers meet the cloth, then constant slow speed to the force limit.
+
+    The approach phase stands for the gripper's finger-contact approach (`sim.gripper_approach_speed_mm_s`;
+    0 closes at the commanded slow speed all the way, which from a wide opening takes hundreds of frames).
+    """
+
+    start_s: float
+    start_width_mm: float
+    speed_mm_s: float
+    force_limit_n: float
+    outcome: GripOutcome
+    approach_speed_mm_s: float = 0.0
+    approach_margin_mm: float = 1.0
+
+    @property
+    def slow_from_mm(self) -> float:
+        """Width at which the closure slows to the commanded speed."""
+        if self.approach_speed_mm_s <= self.speed_mm_s:
+            return self.start_width_mm
+        target = 0.0 if self.outcome.kind == "miss" else self.outcome.contact_width_mm + self.approach_margin_mm
+        return min(self.start_width_mm, target)
+
+    def _approach_s(self, slow_from: float) -> float:
+        return (self.start_width_mm - slow_from) / self.approach_speed_mm_s if slow_from < self.start_width_mm else 0.0
+
+    def width_at_time(self, time_s: float) -> float:
+        elapsed = max(time_s - self.start_s, 0.0)
+        slow_from = self.slow_from_mm
+        fast_s = self._approach_s(slow_from)
+        if elapsed < fast_s:
+            return self.start_width_mm - self.approach_speed_mm_s * elapsed
+        return slow_from - self.speed_mm_s * (elapsed - fast_s)
+
+    def time_at_width(self, width_mm: float) -> float:
+        slow_from = self.slow_from_mm
+        fast_s = self._approach_s(slow_from)
+        if width_mm >= slow_from:
+            return self.start_s + (self.start_width_mm - width_mm) / max(self.approach_speed_mm_s, 1e-9)
+        return self.start_s + fast_s + (slow_from - width_mm) / self.speed_mm_s
+
+    def _hold_width_mm(self) -> float:
+        """Where the fingers stop: at the force limit on held cloth, else fully closed."""
+        o = self.outcome
+        if o.kind == "hold":
+            return min(max(o.width_at_force(self.force_limit_n), 0.0), self.start_width_mm)
+        return 0.0
+
+    def slip_time_s(self) -> float:
+        o = self.outcome
+        if o.kind != "slip":
+            return math.inf
+        return self.time_at_width(o.width_at_force(o.slip_force_n))
+
+    def state_at(self, time_s: float) -> tuple[float, float, bool, bool]:
+        """(width_mm, force_n, moving, blocked) at a time."""
+        stop = self._hold_width_mm()
+        width = max(self.width_at_time(time_s), stop)
+        if self.outcome.kind == "slip" and time_s >= self.slip_time_s():
+            return width, 0.0, width > 0.0, False
+        force = min(self.outcome.force_at(width), self.force_limit_n)
+        blocked = self.outcome.kind == "hold" and width <= stop + 1e-9
+        if blocked:
+            force = self.force_limit_n
+        moving = not blocked and width > 0.0
+        return width, force, moving, blocked

@@ -1,0 +1,185 @@
+"""The one simulated world that all sim devices (and the loopback WSG 50 peer) share.
+
+It holds the garment, the cloth scene of the current iteration, the arm pose, the gripper closure and a
+VIRTUAL clock: motions and frames advance it, nothing sleeps. Every per-iteration random choice is seeded
+from (session seed, garment id, iteration index), so iteration k of a resumed session equals iteration k
+of an uninterrupted one; the cloth resettles (new wrinkles) at each iteration, as a grasp disturbs it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from clothcli.rig.config import RigConfig
+from clothcli.rig.protocols import GripperReading, Pose
+from clothcli.sim.depth_camera import DepthRenderer
+from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
+from clothcli.sim.garments import Garment, generate_garment
+from clothcli.sim.gelsight import OpticalModel, load_calibration
+from clothcli.sim.physics import Closure, decide_grip
+from clothcli.sim.press import PressGeometry, build_press
+from clothcli.sim.scene import Scene, build_scene
+from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
+
+ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
+STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS = range(1, 7)
+DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
+
+
+def _params(config: RigConfig, kind: str) -> dict:
+    spec = config.devices.get(kind)
+    return dict(spec.params) if spec is not None else {}
+
+
+class World:
+    def __init__(self, config: RigConfig, garment_id: int | None, garment_seed: int = 0, session_seed: int = 0):
+        self.config = config
+        self.session_seed = int(session_seed)
+        self.garment_id = int(garment_id) if garment_id is not None else 0
+        self.garment: Garment = generate_garment(int(garment_seed), self.garment_id)
+        tactile = _params(config, "tactile")
+        self.fps = float(tactile.get("fps", 30.0))
+        self.frame_width = int(tactile.get("width", 640))
+        self.frame_height = int(tactile.get("height", 480))
+        depth = _params(config, "depth")
+        self.K = np.asarray(depth.get("K", DEFAULT_K), dtype=np.float64)
+        default_T = np.array([[1, 0, 0, 0], [0, -0.917060, 0.398749, -0.434812],
+                              [0, -0.398749, -0.917060, 1.0], [0, 0, 0, 1]])
+        self.T_cam_to_world = np.asarray(depth.get("T_cam_to_world", default_T), dtype=np.float64)
+        self.depth_width, self.depth_height = int(depth.get("width", 512)), int(depth.get("height", 424))
+        sim = config.sim or {}
+        self.fault_probabilities = fault_probabilities(sim)
+        self.approach_speed_mm_s = float(sim.get("gripper_approach_speed_mm_s", 200.0))
+        self.sensor_index = choose_sensor(self.session_seed, int(sim.get("n_sensors", 5)))
+        self._sensor: SimSensor | None = None
+        self._depth_renderer: DepthRenderer | None = None
+        self.clock_s = 0.0
+        self.arm_pose = Pose(0.0, 0.0, config.procedure.safe_height_m, 0.0)
+        self.gripper_width_mm = float(config.procedure.open_width_mm)
+        self.closure: Closure | None = None
+        self._press: PressGeometry | None = None
+        self.closure_frames = 0  # tactile frames since the closure started
+        self.iteration_index = -1
+        self._acks: set[str] = set()
+        self.reset_iteration(0)
+
+    # ---- per-iteration state -------------------------------------------------------------------------
+    def _rng(self, stream: int) -> np.random.Generator:
+        return np.random.default_rng([self.session_seed, self.garment_id, self.iteration_index, stream])
+
+    def begin_iteration(self, iteration_index: int, device: str = "") -> None:
+        """Called by every sim device's hook; the first call of a round resets the world, the others no-op."""
+        if iteration_index != self.iteration_index or device in self._acks or not device:
+            self.reset_iteration(iteration_index)
+        if device:
+            self._acks.add(device)
+
+    def reset_iteration(self, iteration_index: int) -> None:
+        self.iteration_index = int(iteration_index)
+        self._acks = set()
+        self.clock_s = max(self.clock_s, ITERATION_CLOCK_S * self.iteration_index)
+        self._scene: Scene | None = None
+        self.closure, self._press = None, None
+        self.closure_frames = 0
+        self.grip_rng = self._rng(STREAM_GRIP)
+        self.press_rng = self._rng(STREAM_PRESS)
+        self.tactile_rng = self._rng(STREAM_TACTILE)
+        self.depth_rng = self._rng(STREAM_DEPTH)
+        self.faults: FaultPlan = draw_faults(self.fault_probabilities, self._rng(STREAM_FAULTS))
+
+    @property
+    def scene(self) -> Scene:
+        if self._scene is None:
+            self._scene = build_scene(self.garment, self._rng(STREAM_SCENE))
+        return self._scene
+
+    @property
+    def sensor(self) -> SimSensor:
+        if self._sensor is None:
+            optics = OpticalModel(load_calibration(), self.frame_width, self.frame_height)
+            self._sensor = SimSensor(sensor_spec(self.sensor_index), optics)
+        return self._sensor
+
+    @property
+    def sensor_id(self) -> str:
+        return sensor_spec(self.sensor_index).sensor_id
+
+    @property
+    def depth_renderer(self) -> DepthRenderer:
+        if self._depth_renderer is None:
+            self._depth_renderer = DepthRenderer(self.K, self.T_cam_to_world, self.depth_width, self.depth_height)
+        return self._depth_renderer
+
+    # ---- arm ----------------------------------------------------------------------------------------
+    def move_arm(self, target: Pose, speed_m_s: float, accel_m_s2: float) -> None:
+        """Teleport the TCP to `target` and advance the clock by the move's duration (trapezoid profile)."""
+        p0, p1 = self.arm_pose.as_array()[:3], target.as_array()[:3]
+        distance = float(np.linalg.norm(p1 - p0))
+        self.clock_s += distance / max(speed_m_s, 1e-9) + speed_m_s / max(accel_m_s2, 1e-9)
+        self.arm_pose = target
+
+    # ---- gripper ------------------------------------------------------------------------------------
+    def begin_closure(self, speed_mm_s: float, force_limit_n: float) -> None:
+        """Start closing at constant speed from the current width; the outcome is decided by the scene now."""
+        self._settle_closure()
+        outcome = decide_grip(self.scene, self.arm_pose, self.gripper_width_mm, force_limit_n, self.grip_rng)
+        self.closure = Closure(self.clock_s, self.gripper_width_mm, float(speed_mm_s), float(force_limit_n), outcome,
+                               approach_speed_mm_s=self.approach_speed_mm_s)
+        self._press = None
+        self.closure_frames = 0
+
+    def gripper_reading(self) -> GripperReading:
+        if self.closure is None:
+            return GripperReading(self.gripper_width_mm, 0.0, False, False, self.clock_s)
+        width, force, moving, blocked = self.closure.state_at(self.clock_s)
+        return GripperReading(width, force, moving, blocked, self.clock_s)
+
+    def _settle_closure(self) -> None:
+        if self.closure is not None:
+            self.gripper_width_mm = self.closure.state_at(self.clock_s)[0]
+            self.closure = None
+            self._press = None
+
+    def open_gripper(self, width_mm: float, speed_mm_s: float | None = None) -> None:
+        """End any closure and move the fingers to `width_mm` (advancing the clock if a speed is given)."""
+        self._settle_closure()
+        if speed_mm_s:
+            self.clock_s += abs(width_mm - self.gripper_width_mm) / speed_mm_s
+        self.gripper_width_mm = float(width_mm)
+
+    def stop_gripper(self) -> None:
+        self._settle_closure()
+
+    # ---- sensors ------------------------------------------------------------------------------------
+    def tactile_frame(self, extra_periods: int = 0) -> tuple[np.ndarray, float]:
+        """Advance one frame period (plus any lost ones) and render the closure state at that instant."""
+        self.clock_s += (1 + extra_periods) / self.fps
+        if self.closure is not None:
+            self.closure_frames += 1 + extra_periods
+        return self.render_tactile(), self.clock_s
+
+    def render_tactile(self) -> np.ndarray:
+        sensor = self.sensor
+        if self.closure is None or self.closure.outcome.kind == "miss":
+            return sensor.blank(self.tactile_rng)
+        _, force, _, _ = self.closure.state_at(self.clock_s)
+        if force <= 0.0:
+            return sensor.blank(self.tactile_rng)
+        if self._press is None:
+            self._press = build_press(self.garment, self.closure.outcome, sensor.optics.dome_mm,
+                                      sensor.optics.mm_per_px, self.press_rng)
+        press = self._press
+        shear_mm = press.shear_gain_mm * force / max(self.closure.force_limit_n, 1e-6)
+        return sensor.render(press.indentation(force), press.shear_dir, shear_mm, self.tactile_rng)
+
+    def depth_image(self) -> np.ndarray:
+        return self.depth_renderer.render(self.scene, self.depth_rng)
+
+    def describe(self) -> dict[str, object]:
+        g = self.garment
+        return {"garment_id": g.garment_id, "textile": g.textile, "sensor": self.sensor_id,
+                "iteration": self.iteration_index, "clock_s": round(self.clock_s, 3),
+                "thickness_mm": round(g.thickness_mm, 3), "texture": g.texture.family,
+                "calibration": load_calibration().source, "yaw_deg": round(math.degrees(self.arm_pose.yaw_rad), 1)}
