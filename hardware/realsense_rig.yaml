@@ -23,7 +23,7 @@ procedure:                    # the gripping iteration (see hardware/paper_rig.y
   descent_below_top_m: 0.012  # how far below the wrinkle's top the fingertips go, m
   min_tcp_height_m: 0.004     # never lower than this above the table, m
   open_width_mm: 60.0         # pre-grip opening, mm
-  close_speed_mm_s: 4.0       # slow, even closure: about 10-25 GelSight frames on a fold, mm/s
+  close_speed_mm_s: 5.0       # slow, even closure (5 mm/s is the WSG 50's slowest finger speed), mm/s
   grip_force_threshold_n: 20.0  # closure stops at this force (the paper: motor current threshold), N
   max_frames: 60              # give up a closure after this many GelSight frames
   max_consecutive_faults: 3   # stop the session after this many faulted iterations in a row

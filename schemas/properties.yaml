@@ -2,9 +2,9 @@
 # with the class counts implied by the chance column of Table II (chance = 1 / classes).
 #
 # Notes on fidelity to the paper:
-# - Fuzziness: Table I names three classes (0 not fuzzy, 1 a little fuzzy, 2 a lot fuzzy) but Table II
-#   gives chance 0.25, i.e. four classes. We keep four; the fourth, "very fuzzy", is OUR name: the paper
-#   never prints it. Table I also gives "dress shirt" as the example for both class 0 and class 1; we
+# - Fuzziness: Table I lists three classes (0 not fuzzy, 1 a little fuzzy, 2 a lot fuzzy) under the heading
+#   "Fuzziness (4)", and Table II gives chance 0.25, i.e. four classes. We keep four; the fourth, "very
+#   fuzzy", is OUR name: the paper never prints it. Table I also gives "dress shirt" as the example for both class 0 and class 1; we
 #   keep the paper's text as printed.
 # - The five binary properties (softness, stretchiness, durability, woolen, wind-proof) have no class
 #   names or examples in the paper; the class names below are ours (0 = the property is absent).

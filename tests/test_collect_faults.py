@@ -79,7 +79,7 @@ def test_faults_are_stored_and_the_session_goes_on_then_stops_after_n_in_a_row(t
         # on, and the third fault in a row stops it
         assert outcomes[-3:] == ["fault"] * 3 and len(outcomes) < 6 and "fault" not in outcomes[:-3][-1:]
         assert catalog.sessions(2)[0]["status"] == "aborted"
-        rec = read_iteration(catalog.iteration_path(rows[0]))
+        rec = read_iteration(catalog.iteration_path(rows[-1]))
         assert "gripper" in rec.fault_reason and rec.contact is False
     assert run(["--data", str(tmp_path), "data", "check"]) == 0
 

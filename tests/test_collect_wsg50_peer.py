@@ -3,12 +3,14 @@ depth camera are simulated: the peer's fingers are the simulator's World, so the
 is the closure the gripper reports, and every width and force in the files crossed the WSG 50 binary protocol.
 """
 
+import socket
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from clothcli.cli.app import run
 from clothcli.collect.policies import policy_by_name
 from clothcli.collect.session import SessionCounts, StopRequest, new_plan, run_loop
 from clothcli.errors import SafetyError
@@ -127,3 +129,16 @@ def test_rig_limits_are_enforced_before_the_wsg50_sees_anything(tmp_path):
             with pytest.raises(SafetyError, match="force 60.0 N outside"):
                 rig.gripper.start_grasp(5.0, 60.0)  # the rig file allows 40 N; the WSG 50 could do 80
             assert len(peer.state.frames) == before
+
+
+def test_collect_command_with_the_wsg50_unreachable_is_one_clear_line(tmp_path, capsys):
+    with socket.socket() as bound:  # a port that is taken but does not listen: connection refused
+        bound.bind((HOST, 0))
+        rig = tmp_path / "rig.yaml"
+        rig.write_text(yaml.safe_dump(rig_doc({"driver": "wsg50", "host": HOST, "port": bound.getsockname()[1],
+                                               "connect_timeout_s": 0.5})))
+        code = run(["--data", str(tmp_path / "data"), "collect", "--garment", "1", "--iterations", "1",
+                    "--rig", str(rig)])
+    err = capsys.readouterr().err.strip()
+    assert code != 0
+    assert f"WSG 50 at {HOST}:" in err and "cannot connect" in err and "Traceback" not in err

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
 import tarfile
 from pathlib import Path
 
@@ -132,12 +133,17 @@ def test_resume_indexes_a_file_without_row_and_converts_a_trial_without_file(fx,
         cat.remove_iteration_index(kept.id)  # a crash between writing the file and indexing it
         cat.remove_iteration_index(lost.id)
     lost_path.unlink()  # ... and one before its file was finished, leaving a partial behind
-    partial = lost_path.with_name(f".{lost_path.name}.999.partial")
+    gone = subprocess.Popen(["true"])
+    gone.wait()  # a writer process that no longer exists
+    partial = lost_path.with_name(f".{lost_path.name}.{gone.pid}.partial")
+    live = kept_path.with_name(f".{kept_path.name}.{os.getpid()}.partial")  # another import writing now
+    live.write_bytes(b"in flight")
     partial.write_bytes(b"half")
     mtime = kept_path.stat().st_mtime_ns
     report = import_into(store, fx.root)
     assert report.imported == 1 and report.already_imported == len(fx.good) - 1
     assert kept_path.stat().st_mtime_ns == mtime and lost_path.is_file() and not partial.exists()
+    assert live.exists()
     with Catalog.open(store) as cat:
         assert len(cat.iterations()) == len(fx.good)
 
@@ -236,7 +242,6 @@ def test_bad_metadata_entries_are_problems_not_failures():
 def test_an_import_killed_midway_resumes_to_the_complete_store(tmp_path):
     """A real `clothcli` process, SIGKILLed as soon as its first iteration file lands, then run again."""
     import signal
-    import subprocess
     import sys
     import time
 

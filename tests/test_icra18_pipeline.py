@@ -18,7 +18,7 @@ def test_import_info_train_eval_on_the_dataset_split(tmp_path, capsys):
     capsys.readouterr()
 
     assert run(["--data", str(store), "data", "info"]) == 0
-    shown = [int(g) for g in re.findall(r"(\d+)\s*│\s*icra18", capsys.readouterr().out)]
+    shown = [int(g) for g in re.findall(r"^\W*(\d+)\W+icra18\b", capsys.readouterr().out, re.MULTILINE)]
     assert shown == [3, 7, 12]  # one row per imported cloth, garment id = cloth index
 
     out = store / "models" / "tactile"

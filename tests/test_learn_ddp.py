@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -22,13 +23,19 @@ from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
 
 
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
 def test_torchrun_two_cpu_processes_train_one_model(tmp_path):
     root = make_learn_store(tmp_path / "data", n_garments=5, iterations=4)
     out = tmp_path / "ddp"
     clothcli = shutil.which("clothcli", path=str(Path(sys.executable).parent))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "COLUMNS": "100"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
-           "--master_port", "0", clothcli, "--data", str(root), "train", "depth", "--epochs", "3", "--batch", "4",
+           "--master_port", str(_free_port()), clothcli, "--data", str(root), "train", "depth", "--epochs", "3", "--batch", "4",
            "--workers", "0", "--device", "cpu", "--out", str(out)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]

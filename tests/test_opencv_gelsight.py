@@ -95,7 +95,7 @@ def test_a_source_that_yields_nothing_is_a_clear_error(tmp_path, kind):
     if kind == "empty folder":
         source, message = tmp_path, "yielded no frame"
     elif kind == "garbage file":
-        source, message = tmp_path / "gel.mp4", "cannot open|yielded no frame"
+        source, message = tmp_path / "gel.mp4", "OpenCV cannot open it|yielded no frame"
         source.write_bytes(b"this is not a video" * 10)
     else:
         source, message = tmp_path / "nothing.mp4", "no such file"

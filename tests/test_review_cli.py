@@ -157,3 +157,20 @@ def test_export_into_a_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFi
     assert _review(tmp_path / "data", "--export", str(target)) != 0
     _one_error_line(capsys, "not a folder")
     assert target.read_bytes() == b"x"
+
+
+def test_data_info_counts_match_the_verdicts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`clothcli data info` after a person's verdicts and accepted automatic ones."""
+    ids = build_dataset(tmp_path, n=6, contacts=[True, True, False, False, True, False])
+    assert _review(tmp_path, "--set", "invalid", str(ids[0]), str(ids[1])) == 0
+    assert _review(tmp_path, "--set", "valid", str(ids[2])) == 0
+    capsys.readouterr()
+    assert run(["--data", str(tmp_path), "data", "info"]) == 0
+    row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.split()[:1] == ["42"])
+    # garment source sessions iterations valid invalid unreviewed usable ...
+    assert row[2:8] == ["1", "6", "1", "2", "3", "2"]  # usable: ids[2] by verdict, ids[4] by contact
+    assert _review(tmp_path, "--accept-auto") == 0
+    capsys.readouterr()
+    assert run(["--data", str(tmp_path), "data", "info"]) == 0
+    row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.split()[:1] == ["42"])
+    assert row[2:8] == ["1", "6", "2", "4", "0", "2"]

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 import yaml
 
 from clothcli.cli.app import run
@@ -85,11 +84,10 @@ def test_wsg50_rig_every_device_works_and_nothing_moves(tmp_path, capsys):
     out = flat(capsys.readouterr().out)
     assert code == 0, out
     assert out.count("works") == 4
-    assert "arm ur_rtde ok receive-only (no control); state running" in out
-    assert "controller 5.11.1.108" in out
-    assert "gripper wsg50 ok width 60.0 mm" in out
+    assert "arm ur_rtde ok controller 5.11.1.108: receive-only (no control); state running" in out
+    assert "gripper wsg50 ok" in out and "width 60.0 mm, force 0.0 N" in out
     assert "sensor gel-loop: 64x48 RGB frames" in out
-    assert "51x42 depth, 100% valid, 0.95-0.96 m" in out
+    assert "depth replay ok 51x42 depth, 100% valid, 0.95-0.95 m" in out
     assert finger.requests == []  # no --move: the gripper got no motion command
 
 

@@ -187,7 +187,8 @@ def test_rtu_with_nothing_on_the_line_times_out():
 
 
 def test_rig_file_fields(server):
-    config = parse_rig(rig_doc({"driver": "robotiq", "transport": "tcp", "host": HOST, "port": server.port}, **LIMITS_2F85))
+    gripper = {"driver": "robotiq", "transport": "tcp", "host": HOST, "port": server.port}
+    config = parse_rig(rig_doc(gripper, **LIMITS_2F85))
     g = build_device(config.devices["gripper"], RigContext(config))
     with g:
         assert g.info().details["unit"] == 9

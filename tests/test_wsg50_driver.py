@@ -126,6 +126,16 @@ def test_homing_needed_first():
         p.stop()
 
 
+def test_home_on_connect_references_an_unreferenced_gripper():
+    p = make_peer(referenced=False, finger=KinematicFinger(width_mm=40.0))
+    try:
+        with Wsg50Gripper(HOST, p.port, home_on_connect=True) as g:
+            assert g.info().details["referenced"] is True and g.read().width_mm == 110.0
+        assert Command.HOMING in sent(p)
+    finally:
+        p.stop()
+
+
 @pytest.mark.parametrize("status", [Status.E_ACCESS_DENIED, Status.E_RANGE_ERROR, Status.E_CMD_FORMAT_ERROR,
                                     Status.E_OVERRUN, Status.E_INSUFFICIENT_RESOURCES])
 def test_error_status_of_a_command_becomes_a_device_error(status):

@@ -99,6 +99,8 @@ def register(app: typer.Typer) -> None:
         from clothcli.review.inspect import attributes, inspect_ref
         from clothcli.viz.terminal import show_image, terminal_can_show_images
 
+        if out is not None and out.suffix.lower() != ".png":
+            raise ClothError(f"--out {out}: the contact sheet is a PNG; name a .png file")
         root = data_root(ctx)
         catalog = Catalog.open(root, create=False) if (root / CATALOG_FILENAME).exists() else None
         try:
@@ -109,8 +111,6 @@ def register(app: typer.Typer) -> None:
         if out is None:
             out = Path(tempfile.gettempdir()) / "clothcli-sheets" / sheet_filename(insp.rec.session_id,
                                                                                   insp.rec.iteration_index)
-        elif out.suffix.lower() != ".png":
-            raise ClothError(f"--out {out}: the contact sheet is a PNG; name a .png file")
         path = render_sheet(insp, out)
         table = Table(title=f"iteration {insp.ref}", show_header=False)
         table.add_column(style="bold")

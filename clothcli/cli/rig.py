@@ -36,7 +36,9 @@ def check_cmd(
 
     def show(report) -> None:
         mark = "[green]ok[/]" if report.ok else "[bold red]FAILED[/]"
-        line = report.summary if report.ok else report.error
+        line = report.error
+        if report.ok:
+            line = f"{report.version}: {report.summary}" if report.version else report.summary
         console.print(f"  {report.kind:<8} {escape(report.driver):<10} {mark}  {escape(line)}", highlight=False)
 
     reports = check_rig(config, move=move, n_frames=frames, on_report=show)

@@ -11,6 +11,7 @@ session is iteration k of an uninterrupted one.
 from __future__ import annotations
 
 import dataclasses
+import os
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,7 +22,7 @@ import numpy as np
 
 from clothcli.collect.policies import GripPolicy, policy_by_name
 from clothcli.collect.procedure import IterationContext, PerceptionSettings, recover, run_iteration
-from clothcli.errors import ClothError, DeviceError
+from clothcli.errors import ClothError, DeviceError, RecordingError
 from clothcli.rig.config import DEFAULT_RIG_PATH, RigConfig, load_rig
 from clothcli.rig.registry import Rig, build_rig
 from clothcli.schema import load_schema
@@ -217,11 +218,41 @@ def reconcile_session(catalog: Catalog, garment_id: int, session_id: str) -> int
 
 
 def store_iteration(catalog: Catalog, rec: IterationRecord) -> Path:
-    """Write the file (atomic) and then index it."""
-    path = catalog.session_dir(rec.garment_id, rec.session_id) / iteration_filename(rec.iteration_index)
-    write_iteration(path, rec)
-    catalog.add_iteration(rec, path)
-    return path
+    """Write the file and index it as one step: a crash leaves both or neither (up to a commit's instant).
+
+    The file is written (fsynced) under a temporary name first; then, inside one catalog transaction
+    that already holds the write lock, the row is inserted, the file renamed to its final name, and the
+    transaction committed. Waiting for the lock (other collecting processes) happens before anything is
+    visible; only the commit itself lies between the rename and the row being durable, and a file left
+    without its row by a crash at exactly that instant is indexed by `reconcile_session` on resume.
+    """
+    folder = catalog.session_dir(rec.garment_id, rec.session_id)
+    final = folder / iteration_filename(rec.iteration_index)
+    if final.exists():
+        raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
+    staged = folder / f".{final.name}.{os.getpid()}.staged.partial"
+    write_iteration(staged, rec)
+    try:
+        catalog.conn.execute("BEGIN IMMEDIATE")  # busy timeout applies: waits for other writers here
+        try:
+            catalog.add_iteration(rec, final)
+            os.rename(staged, final)
+        except BaseException:
+            catalog.conn.execute("ROLLBACK")
+            raise
+        catalog.conn.execute("COMMIT")
+    finally:
+        staged.unlink(missing_ok=True)
+    _fsync_dir(folder)
+    return final
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _counts_so_far(catalog: Catalog, session_id: str) -> SessionCounts:

@@ -119,7 +119,7 @@ def attributes(insp: Inspection) -> list[tuple[str, str]]:
         ("wrinkle candidates", "-" if rec.candidates_m is None else str(len(rec.candidates_m))),
     ]
     for key, value in sorted(rec.attrs.items()):
-        out.append((f"x_{key}", str(value)))
+        out.append((f"x_{key}", f"{value:.4g}" if isinstance(value, float | np.floating) else str(value)))
     for review in insp.history:
         note = f" — {review['note']}" if review.get("note") else ""
         out.append((f"review #{review['id']}", f"{review['verdict']} by {review['author']} ({review['source']}){note}"))

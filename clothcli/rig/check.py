@@ -153,7 +153,7 @@ def _check_depth(camera: Any, report: DeviceReport, move: bool, n_frames: int) -
     K = frames[-1].K
     report.found.append(f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} px" + (", with RGB" if frames[-1].rgb is not None else ""))
     rate = _frame_rate_hz([f.time_s for f in frames])
-    if rate:
+    if rate and getattr(camera, "live", True):
         report.found.append(f"{rate:.1f} frames/s")
 
 

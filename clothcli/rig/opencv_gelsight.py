@@ -118,13 +118,13 @@ class _FolderSource:
 class _CaptureSource:
     """cv2.VideoCapture on a camera (V4L2) or a video file."""
 
-    def __init__(self, source: str | int, config: GelSightConfig):
+    def __init__(self, source: str | int, config: GelSightConfig, describe: str):
         self.live = isinstance(source, int) or str(source).startswith("/dev/")
         api = cv2.CAP_V4L2 if self.live else cv2.CAP_ANY
         self.capture = cv2.VideoCapture(source, api)
         if not self.capture.isOpened():
             self.capture.release()
-            raise DeviceError(f"GelSight: cannot open {source!r} with OpenCV (not a camera or readable video)")
+            raise DeviceError(f"{describe}: OpenCV cannot open it (not a camera or readable video)")
         if self.live:
             if config.width and config.height:
                 self.capture.set(cv2.CAP_PROP_FRAME_WIDTH, config.width)
@@ -174,7 +174,8 @@ class OpenCVGelSight:
             if isinstance(source, str) and Path(source).is_dir():
                 self._source = _FolderSource(Path(source))
             else:
-                self._source = self._call(lambda: _CaptureSource(source, self.config), "opening the source")
+                describe = self._describe()
+                self._source = self._call(lambda: _CaptureSource(source, self.config, describe), "opening the source")
             self._t0 = time.monotonic()
             first = self._grab_bgr(allow_rewind=False)
             for _ in range(self.config.warmup_frames if self._source.live else 0):

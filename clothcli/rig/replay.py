@@ -109,6 +109,7 @@ class ReplayDepthCamera:
                  max_age_s: float = 2.0):
         self.folder, self.camera, self.loop = folder, camera, loop
         self.latest, self.max_age_s = latest, max_age_s
+        self.live = latest  # a replay is paced by nothing; a followed recorder is a live camera
         self._files: list[Path] = []
         self._index = 0
         self._t0 = 0.0

@@ -14,6 +14,7 @@ connect() moves nothing; home() runs the activation (the fingers open and close 
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -29,6 +30,10 @@ from clothcli.rig import robotiq_protocol as rq
 from clothcli.rig.params import DeviceParams
 from clothcli.rig.protocols import DeviceInfo, GripperReading
 from clothcli.rig.registry import register
+
+# pymodbus reports link trouble on its logger as well; the driver raises one DeviceError line instead, so its
+# messages only show where the application configured logging (no lastResort printing to stderr).
+logging.getLogger("pymodbus.logging").addHandler(logging.NullHandler())
 
 FIELDS = ("transport", "host", "port", "serial", "baudrate", "device_id", "timeout_s", "retries",
           "activation_timeout_s", "motion_timeout_s", "move_force_n", "stroke_mm", "position_open",
@@ -58,11 +63,9 @@ class Robotiq2F85Gripper:
                 return
             client = self._make_client()
             try:
-                connected = client.connect()
+                connected, reason = client.connect(), "refused, timed out, or no such serial port"
             except (ModbusException, OSError) as exc:
-                connected, reason = False, str(exc)
-            else:
-                reason = "no connection"
+                connected, reason = False, _first_line(exc)
             if not connected:
                 client.close()
                 raise DeviceError(f"{self.where}: cannot connect ({reason}); is the gripper powered and the "

@@ -3,7 +3,8 @@
 Rig file fields: `host` (required), `port` (1000), `connect_timeout_s` (2), `reply_timeout_s` (1),
 `motion_timeout_s` (30), `grasp_part_width_mm` (0: close onto anything), `homing_direction`
 (default | positive | negative), `ack_fast_stop_on_connect` (true: a FAST STOP left by a dropped link is
-acknowledged when connecting; any other fault is still refused).
+acknowledged when connecting; any other fault is still refused), `home_on_connect` (false: connecting moves
+nothing; true: an unreferenced gripper is homed when connecting, the fingers move).
 
 Why it is shaped like this: motion commands answer twice (E_CMD_PENDING now, the final status when the fingers
 stop), and during a grasp the procedure asks for width and force at every GelSight frame. So replies are
@@ -31,7 +32,7 @@ from clothcli.rig.registry import register
 from clothcli.rig.wsg50_protocol import Command, HomingDirection, Reply, StateFlag, Status
 
 FIELDS = ("host", "port", "connect_timeout_s", "reply_timeout_s", "motion_timeout_s", "grasp_part_width_mm",
-          "homing_direction", "ack_fast_stop_on_connect")
+          "homing_direction", "ack_fast_stop_on_connect", "home_on_connect")
 # final statuses of a motion that are an outcome, not a fault
 _GRASP_NO_PART = Status.E_CMD_FAILED
 
@@ -40,13 +41,14 @@ class Wsg50Gripper:
     def __init__(self, host: str, port: int = 1000, connect_timeout_s: float = 2.0, reply_timeout_s: float = 1.0,
                  motion_timeout_s: float = 30.0, grasp_part_width_mm: float = 0.0,
                  homing_direction: HomingDirection = HomingDirection.DEFAULT, ack_fast_stop_on_connect: bool = True,
-                 clock_s: Callable[[], float] = time.monotonic):
+                 home_on_connect: bool = False, clock_s: Callable[[], float] = time.monotonic):
         self.host, self.port = host, port
         self.connect_timeout_s, self.reply_timeout_s = connect_timeout_s, reply_timeout_s
         self.motion_timeout_s = motion_timeout_s
         self.grasp_part_width_mm = grasp_part_width_mm
         self.homing_direction = homing_direction
         self.ack_fast_stop_on_connect = ack_fast_stop_on_connect
+        self.home_on_connect = home_on_connect
         self.clock_s = clock_s  # the gripper has no clock of its own: readings are stamped when their reply arrives
         self.limits: wsg.SystemLimits | None = None
         self.system_info: wsg.SystemInfo | None = None
@@ -89,6 +91,8 @@ class Wsg50Gripper:
                 if faults := _faults(state, False):
                     raise DeviceError(f"{self.where}: the gripper reports {faults}; clear it at the gripper "
                                       "(or set ack_fast_stop_on_connect) and connect again")
+                if self.home_on_connect and not state & StateFlag.SF_REFERENCED:
+                    self.home()
             except Exception:
                 self._close()
                 raise
@@ -370,5 +374,6 @@ def build_wsg50(spec, context) -> Wsg50Gripper:
         grasp_part_width_mm=params.number("grasp_part_width_mm", 0.0, minimum=0.0),
         homing_direction=HomingDirection[direction.upper()],
         ack_fast_stop_on_connect=params.flag("ack_fast_stop_on_connect", True),
+        home_on_connect=params.flag("home_on_connect", False),
         clock_s=context.clock_s,
     )

@@ -197,6 +197,17 @@ class Catalog:
     def _write(self, sql: str, params: tuple = ()) -> sqlite3.Cursor:
         return _retry(lambda: self.conn.execute(sql, params))
 
+    def _write_many_atomic(self, *batches: tuple[str, list[tuple]]) -> None:
+        """Run (sql, rows) batches as ONE transaction, all or none, retried while another writer holds the lock."""
+
+        def run() -> None:
+            with self.conn:
+                self.conn.execute("BEGIN IMMEDIATE")
+                for sql, rows in batches:
+                    self.conn.executemany(sql, rows)
+
+        _retry(run)
+
     # ---- garments ------------------------------------------------------------------------------
     def ensure_garment(self, garment_id: int, source: str, name: str = "", sim_seed: int | None = None,
                        split: str | None = None) -> bool:
@@ -236,20 +247,12 @@ class Catalog:
             for key, idx in labels.items()
         ]
         garments = [(int(g), "real", "", None, None, now) for g in labels_by_garment]
-
-        def insert() -> None:
-            with self.conn:
-                self.conn.execute("BEGIN IMMEDIATE")
-                self.conn.executemany(
-                    "INSERT OR IGNORE INTO garments(garment_id, source, name, sim_seed, split, created_at) "
-                    "VALUES (?, ?, ?, ?, ?, ?)", garments)
-                self.conn.executemany(
-                    "INSERT INTO labels(garment_id, property, class_index, class_key, kind, author, "
-                    "schema_version, schema_hash, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    rows,
-                )
-
-        _retry(insert)
+        self._write_many_atomic(
+            ("INSERT OR IGNORE INTO garments(garment_id, source, name, sim_seed, split, created_at) "
+             "VALUES (?, ?, ?, ?, ?, ?)", garments),
+            ("INSERT INTO labels(garment_id, property, class_index, class_key, kind, author, "
+             "schema_version, schema_hash, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows),
+        )
 
     def labels(self, garment_id: int, schema: Schema, kinds: tuple[str, ...] = LABEL_KINDS) -> dict[str, int]:
         """The current label of each property: the newest label of the highest-precedence kind.

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Rectangle
@@ -34,9 +35,18 @@ def sample_frame_indices(n_frames: int, count: int, must_include: int = -1) -> l
     return sorted(picked)
 
 
-def draw_frame(ax: Axes, frame: np.ndarray, title: str, highlight: bool = False, fontsize: float = 8) -> None:
+def fit_width(image: np.ndarray, max_width_px: int) -> np.ndarray:
+    """Shrink (area average) to at most `max_width_px` wide: a sheet cell shows no more, and draws faster."""
+    h, w = image.shape[:2]
+    if w <= max_width_px:
+        return image
+    return cv2.resize(image, (max_width_px, max(1, round(h * max_width_px / w))), interpolation=cv2.INTER_AREA)
+
+
+def draw_frame(ax: Axes, frame: np.ndarray, title: str, highlight: bool = False, fontsize: float = 8,
+               max_width_px: int = 320) -> None:
     """One GelSight frame without ticks; the max-contact frame gets a red border and a red title."""
-    ax.imshow(frame, interpolation="nearest")
+    ax.imshow(fit_width(frame, max_width_px), interpolation="antialiased")
     ax.set_xticks([])
     ax.set_yticks([])
     colour = MAX_CONTACT_COLOUR if highlight else "black"
@@ -100,18 +110,21 @@ def _cmap_with_nan():
 
 def _draw_gripper(ax: Axes, rec: IterationRecord, half_mm: float) -> None:
     yaw = float(rec.gripper_yaw_rad)
-    opening_mm = float(np.nanmax(rec.gripper_width_mm)) if len(rec.gripper_width_mm) else half_mm / 2
-    opening_mm = min(max(opening_mm, 5.0), 2 * half_mm)
+    opening_mm = float(np.nanmax(rec.gripper_width_mm)) if len(rec.gripper_width_mm) else float("nan")
     ux, uy = math.cos(yaw), math.sin(yaw)
-    r = opening_mm / 2
-    ax.plot([-r * ux, r * ux], [-r * uy, r * uy], color=GRIP_COLOUR, lw=1.5, ls="--",
-            label=f"gripper closing axis, yaw {math.degrees(yaw):.1f}°, opening {opening_mm:.0f} mm")
+    reach = 0.6 * half_mm  # the axis is drawn long enough to read its angle at a glance
+    opening_text = f"{opening_mm:.1f} mm" if math.isfinite(opening_mm) else "unknown"
+    ax.plot([-reach * ux, reach * ux], [-reach * uy, reach * uy], color=GRIP_COLOUR, lw=1.5, ls="--",
+            label=f"gripper closing axis, yaw {math.degrees(yaw):.1f}°")
+    # the pads at the widest recorded opening, kept apart enough to be seen as two
+    r = min(max(opening_mm if math.isfinite(opening_mm) else 0.0, 8.0), 2 * half_mm) / 2
     pad_len, pad_w = min(20.0, half_mm), 3.0
     for sign in (-1, 1):
         cx, cy = sign * r * ux, sign * r * uy
         # a finger pad: long side perpendicular to the closing axis
         pad = Rectangle((cx - pad_w / 2, cy - pad_len / 2), pad_w, pad_len, angle=math.degrees(yaw),
-                        rotation_point="center", facecolor=GRIP_COLOUR, edgecolor="black", lw=0.6, alpha=0.9)
+                        rotation_point="center", facecolor=GRIP_COLOUR, edgecolor="black", lw=0.6, alpha=0.9,
+                        label=f"finger pads (widest recorded opening {opening_text})" if sign > 0 else None)
         ax.add_patch(pad)
     ax.plot([0], [0], marker="+", color=MAX_CONTACT_COLOUR, ms=14, mew=2.5, ls="none", label="grip point")
 

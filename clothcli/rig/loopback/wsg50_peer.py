@@ -10,7 +10,8 @@ a disconnect announcement puts it in FAST STOP, as the real gripper does.
 Its fingers are a KinematicFinger by default or a WorldFinger (the simulator's garment) - see finger.py.
 Test hooks: `silent` (accepts and reads, never answers), `drop_after_frames`, `status_override`
 (answer a command id with a given status), `final_status_override` (a motion's final status).
-Not modelled: value auto-update streams (answered E_FEATURE_NOT_SUPPORTED), scripting, the finger ports.
+Not modelled: value auto-update streams (answered E_FEATURE_NOT_SUPPORTED), Get Speed (answers 0), scripting,
+the finger ports.
 
 Run it by hand: `python -m clothcli.rig.loopback.wsg50_peer --host 127.0.0.2 --port 1000`.
 """
