@@ -23,7 +23,7 @@ def garment_labels(garment_id: int) -> dict[str, int]:
 
 
 def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_frames: int = 10,
-                     failed_every: int = 4, label: bool = True) -> Path:
+                     failed_every: int = 4, label: bool = True, height: int = 48, width: int = 64) -> Path:
     schema = load_schema()
     with Catalog.open(root) as catalog:
         for g in range(n_garments):
@@ -33,7 +33,7 @@ def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_fra
             for i in range(iterations):
                 success = (i % failed_every) != failed_every - 1
                 rec = make_record(garment_id=g, session_id=session_id, iteration_index=i, n_frames=n_frames,
-                                  contact=success, seed=100 * g)
+                                  contact=success, seed=100 * g, height=height, width=width)
                 _texture(rec, g)
                 _ridge(rec, success, np.random.default_rng(1000 * g + i))
                 path = write_iteration(catalog.session_dir(g, session_id) / iteration_filename(i), rec)

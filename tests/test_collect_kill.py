@@ -62,7 +62,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     env = {**os.environ, "COLUMNS": "100"}
     session_id, done_before = None, 0
     kills_after_progress = 0
-    for kill in range(10):
+    for _ in range(10):
         if session_id is None:
             args = ["--garment", "42", "--iterations", str(PLANNED), "--seed", "9", "--rig", str(rig)]
         else:

@@ -151,6 +151,13 @@ def test_bad_csv_names_file_line_and_column_and_writes_nothing(tmp_path, capsys,
     assert not (tmp_path / "d").exists()
 
 
+def test_show_of_an_unknown_garment_is_one_line(tmp_path, capsys):
+    assert _run(tmp_path, "label", "1", "season=winter") == 0
+    for flag in ("--show", "--history"):
+        assert _run(tmp_path, "label", flag, "99") == 1
+        assert "no garment 99" in _one_line_error(capsys)
+
+
 def test_import_missing_file_is_one_line(tmp_path, capsys):
     assert _run(tmp_path, "label", "--import", str(tmp_path / "none.csv")) != 0
     assert "none.csv" in _one_line_error(capsys)

@@ -35,8 +35,8 @@ def test_torchrun_two_cpu_processes_train_one_model(tmp_path):
     clothcli = shutil.which("clothcli", path=str(Path(sys.executable).parent))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "COLUMNS": "100"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
-           "--master_port", str(_free_port()), clothcli, "--data", str(root), "train", "depth", "--epochs", "3", "--batch", "4",
-           "--workers", "0", "--device", "cpu", "--out", str(out)]
+           "--master_port", str(_free_port()), clothcli, "--data", str(root), "train", "depth", "--epochs", "3",
+           "--batch", "4", "--workers", "0", "--device", "cpu", "--out", str(out)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     doc = load_checkpoint(out)
@@ -44,7 +44,6 @@ def test_torchrun_two_cpu_processes_train_one_model(tmp_path):
     with Catalog.open(root) as catalog:
         samples = collect_samples(catalog, load_schema(), "depth")
     n_train = len(partition(samples, Split.from_dict(doc["split"]))["train"])
-    # each rank saw half of every epoch: 2 ranks x ceil(n/2/4) batches of 4, not n/4 on one process
     assert doc["counts"]["train"] == n_train
     assert all(torch.isfinite(v).all() for v in doc["model_state"].values() if v.is_floating_point())
     assert proc.stdout.count("depth model") == 1  # only rank 0 reports

@@ -7,6 +7,7 @@ import torch
 
 from clothcli.errors import ModelError
 from clothcli.learn.models import ARCHS, DEPTH_HEAD, build_model, load_pretrained, load_pretrained_file
+from clothcli.learn.options import ARCH_NAMES
 from clothcli.schema import load_schema
 
 # torchvision's VGG layouts, written out independently of clothcli's cfg: the conv layers' indices in
@@ -61,6 +62,7 @@ def test_torchvision_weights_load_into_paper_models(network, arch, fc_loaded):
 
 
 def test_compact_models_give_one_logit_vector_per_property():
+    assert tuple(ARCHS) == ARCH_NAMES  # the CLI's torch-free list of choices matches the models
     spec = ARCHS["compact"]
     h, w = spec.input_hw
     heads = _heads()

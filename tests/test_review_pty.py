@@ -103,7 +103,7 @@ def test_sigkill_mid_session_keeps_every_confirmed_verdict(tmp_path: Path) -> No
         assert [catalog.iteration(i).review_state for i in ids] == ["invalid", "valid", "unreviewed", "unreviewed"]
 
 
-def test_unreviewed_queue_resumes_after_the_kill(tmp_path: Path) -> None:
+def test_unreviewed_queue_resumes_after_the_kill_and_ctrl_c_ends_cleanly(tmp_path: Path) -> None:
     """After a verdict, a new review of --unreviewed starts at the first iteration still undecided."""
     build_dataset(tmp_path, n=2)
     child = _spawn(tmp_path, "--no-images")
@@ -116,10 +116,11 @@ def test_unreviewed_queue_resumes_after_the_kill(tmp_path: Path) -> None:
     again = _spawn(tmp_path, "--no-images")
     again.expect(r"1/1\s+g0042-c-test/1")
     again.expect(PROMPT)
-    again.send("q")
+    again.sendintr()  # Ctrl-C still interrupts in the review's key mode, and the terminal is given back
+    again.expect("interrupted")
     again.expect(pexpect.EOF)
     again.close()
-    assert again.exitstatus == 0
+    assert again.exitstatus == 130
 
 
 def test_without_a_tty_keys_are_read_as_lines_and_previews_are_paths(tmp_path: Path) -> None:
@@ -135,3 +136,16 @@ def test_without_a_tty_keys_are_read_as_lines_and_previews_are_paths(tmp_path: P
     assert "end of the queue" in proc.stdout
     with Catalog.open(tmp_path, create=False) as catalog:
         assert [catalog.iteration(i).review_state for i in ids] == ["valid", "unreviewed", "invalid"]
+
+
+def test_an_unreadable_recording_can_still_be_judged(tmp_path: Path) -> None:
+    """A damaged file shows one line instead of the preview; the review goes on and it can be marked invalid."""
+    ids = build_dataset(tmp_path, n=2)
+    damaged = tmp_path / "recordings" / "g0042" / "g0042-c-test" / "iter_0000.h5"
+    damaged.write_bytes(b"truncated")
+    proc = subprocess.run([CLOTHCLI, "--data", str(tmp_path), "review"], input="i\nv\n", text=True,
+                          capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "cannot read the recording" in proc.stdout and "Traceback" not in proc.stdout + proc.stderr
+    with Catalog.open(tmp_path, create=False) as catalog:
+        assert [catalog.iteration(i).review_state for i in ids] == ["invalid", "valid"]

@@ -70,8 +70,10 @@ def check_cmd(
                              "orphaned files; never touches a finished file."),
     deep: bool = typer.Option(False, "--deep", help="Decode every GelSight frame (default: the first and last)."),
 ) -> None:
-    """Open every file and verify it against the catalog; exit 1 on anything missing, unreadable, orphaned or
-    inconsistent. Stray `.partial` temp files of interrupted writes are warnings (exit 0)."""
+    """Verify every file against the catalog; exit 1 on anything missing, unreadable, orphaned or inconsistent.
+
+    Stray `.partial` temporary files of interrupted writes are warnings (exit 0); --fix removes them.
+    """
     schema = load_schema()
     with open_catalog(ctx, create=False) as catalog:
         finished, _ = scan_recordings(catalog.root)
@@ -100,7 +102,8 @@ def check_cmd(
 def reindex_cmd(ctx: typer.Context) -> None:
     """Rebuild the iteration index (and the garment and session rows it needs) from the files.
 
-    Labels and review verdicts live only in the catalog and are kept."""
+    Labels and review verdicts live only in the catalog and are kept.
+    """
     with open_catalog(ctx) as catalog:
         finished, _ = scan_recordings(catalog.root)
         with _progress("reindexing", len(finished)) as advance:

@@ -9,7 +9,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from clothcli.cli.common import console, open_catalog, parse_garment_id
-from clothcli.errors import LabelError
+from clothcli.errors import CatalogError, LabelError
 from clothcli.schema import Property, Schema, load_schema
 from clothcli.store.catalog import LABEL_KINDS, Catalog
 from clothcli.store.labels_csv import export_labels_csv, parse_labels_csv
@@ -36,8 +36,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Label a garment's properties, or show, import and export labels.
 
-        [b]clothcli label 42 thickness=2 textile=denim season=winter[/]; with no values it asks for each
-        property (Enter keeps the current value). Relabelling keeps the history (--history).
+        [b]clothcli label 42 thickness=2 textile=denim season=winter[/]
+
+        With no values it asks for each property (Enter keeps the current value). Relabelling keeps history.
         """
         modes = [name for name, on in (("--show", show), ("--history", history), ("--schema", schema_flag),
                                        ("--import", import_file), ("--export", export_file)) if on]
@@ -65,6 +66,8 @@ def register(app: typer.Typer) -> None:
                 console.print(f"wrote {n} garment(s) to {escape(str(export_file))}")
             elif show and garment_id is None:
                 console.print(all_garments_table(catalog, schema))
+            elif (show or history) and catalog.garment(garment_id) is None:
+                raise CatalogError(f"no garment {garment_id} in the catalog at {catalog.root}")
             elif show:
                 console.print(garment_table(catalog, schema, garment_id))
             elif history:

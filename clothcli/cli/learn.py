@@ -10,11 +10,9 @@ from rich.table import Table
 
 from clothcli.cli.common import console, data_root
 from clothcli.errors import ClothError
-from clothcli.learn.models import ARCHS, DEFAULT_ARCH, NETWORKS, PAPER_ARCH
+from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, PAPER_ARCH
 from clothcli.learn.splits import SPLIT_MODES
 from clothcli.schema import load_schema
-
-COMBINE_METHODS = ("product", "mean")
 
 
 def register(app: typer.Typer) -> None:
@@ -23,7 +21,7 @@ def register(app: typer.Typer) -> None:
         ctx: typer.Context,
         network: str = typer.Argument(..., help="tactile (one image) | video (9 frames + LSTM) | depth (grip)"),
         arch: str = typer.Option(DEFAULT_ARCH, "--arch",
-                                 help=f"{' | '.join(ARCHS)}; the paper: " +
+                                 help=f"{' | '.join(ARCH_NAMES)}; the paper: " +
                                  ", ".join(f"{k} {v}" for k, v in PAPER_ARCH.items())),
         epochs: int = typer.Option(30, "--epochs", help="Total epochs (with --resume: up to this many)."),
         batch: int = typer.Option(32, "--batch", help="Batch size (per process under torchrun)."),
@@ -97,7 +95,7 @@ def register(app: typer.Typer) -> None:
         if confusion:
             for e in evals:
                 for s in e.scores["unseen"]:
-                    console.print(_confusion_table(e, s))
+                    console.print(_confusion_table(e, s, schema))
         for path, text in ((json_file, to_json), (markdown, to_markdown)):
             if path is not None:
                 path.write_text(text(evals))
@@ -156,12 +154,9 @@ def _prediction_table(pred, title: str | None = None) -> Table:
     return table
 
 
-def _confusion_table(e, score) -> Table:
-    from clothcli.schema import load_schema as _schema
-
-    classes = (["fail", "success"] if e.network == "depth"
-               else [c.key for c in _schema().get(score.key).classes])
+def _confusion_table(e, score, schema) -> Table:
+    classes = list(GRIP_CLASSES) if e.network == "depth" else schema.get(score.key).class_keys()
     table = Table("true \\ predicted", *classes, title=f"{e.input}: {e.names[score.key]} (unseen)")
-    for name, row in zip(classes, score.confusion):
+    for name, row in zip(classes, score.confusion, strict=True):
         table.add_row(name, *[str(v) for v in row])
     return table

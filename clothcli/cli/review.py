@@ -150,11 +150,18 @@ def _interactive(catalog: Catalog, rows: list, author: str, images: bool | None)
     # decide about images (textual-image queries the terminal) before any key is read
     show_images = terminal_can_show_images(console) if images is None else images
     preview_dir = Path(tempfile.mkdtemp(prefix="clothcli-review-"))
+    loop = None
     try:
         with KeyReader() as keys:
-            summary = ReviewLoop(catalog, rows, console, keys, preview_dir, show_images, author).run()
+            loop = ReviewLoop(catalog, rows, console, keys, preview_dir, show_images, author)
+            loop.run()
+    except KeyboardInterrupt:
+        decided = loop.summary.valid + loop.summary.invalid if loop is not None else 0
+        console.print(f"interrupted; the {decided} verdict(s) recorded in this session are kept")
+        raise typer.Exit(130) from None
     finally:
         shutil.rmtree(preview_dir, ignore_errors=True)
+    summary = loop.summary
     done = "end of the queue" if summary.finished else "stopped"
     console.print(_counts_table(f"review {done}: this session", {"valid": summary.valid, "invalid": summary.invalid,
                                                                  "skipped": summary.skipped}))

@@ -67,7 +67,8 @@ class GarmentJob:
 class GarmentOutcome:
     garment_id: int
     session_id: str
-    status: str  # 'finished', 'interrupted', 'aborted', 'skipped' (already complete)
+    status: str  # 'finished', 'interrupted', 'aborted', 'skipped' (already complete), 'not started'
+
     done: int
     contact: int
     faults: int
@@ -91,6 +92,8 @@ def _outcome_from_rows(catalog: Catalog, garment_id: int, session_id: str, statu
 
 def collect_garment(job: GarmentJob, events: Any = None, stop_event: Any = None) -> GarmentOutcome:
     """Start, resume or skip one garment's session. `events` (a queue) gets (garment id, contact) per iteration."""
+    if stop_event is not None and stop_event.is_set():
+        return GarmentOutcome(job.garment_id, "", "not started", 0, 0, 0, 0)
     catalog = Catalog.open(job.root)
     try:
         existing = dataset_session(catalog, job.garment_id, job.dataset_seed)
@@ -147,13 +150,17 @@ def run_dataset(jobs: list[GarmentJob], n_workers: int, on_iteration: Callable[[
                     finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                     drain()
                     for fut in finished:
+                        if fut.cancelled():
+                            continue
                         outcome = fut.result()
                         outcomes.append(outcome)
                         if on_garment:
                             on_garment(outcome)
                 except KeyboardInterrupt:
                     interrupted = True
-                    stop_event.set()  # running sessions stop after their iteration; queued ones stop at once
+                    stop_event.set()  # running sessions stop after their iteration in flight
+                    for fut in pending:
+                        fut.cancel()  # garments not started stay untouched: a re-run starts them
             drain()
         if interrupted:
             raise KeyboardInterrupt

@@ -126,6 +126,14 @@ def perceive(frame: DepthFrame, config: RigConfig, settings: PerceptionSettings)
     return grid, cands
 
 
+def _keep(progress: _Progress, samples) -> None:  # noqa: ANN001 - (frame, time, width, force) tuples
+    for frame, time_s, width_mm, force_n in samples:
+        progress.frames.append(frame)
+        progress.times_s.append(time_s)
+        progress.widths_mm.append(width_mm)
+        progress.forces_n.append(force_n)
+
+
 def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSettings, start_width_mm: float) -> None:
     """Close at constant speed to the force threshold, one GelSight frame and one gripper reading per step.
 
@@ -156,11 +164,7 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
                   float(reading.force_n))
         touching = touching or reading.force_n > settings.contact_force_n or reading.blocked
         if touching:
-            for kept in [*before, sample]:
-                progress.frames.append(kept[0])
-                progress.times_s.append(kept[1])
-                progress.widths_mm.append(kept[2])
-                progress.forces_n.append(kept[3])
+            _keep(progress, [*before, sample])
             before.clear()
         elif settings.pre_contact_frames > 0:
             before.append(sample)
@@ -173,11 +177,7 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
                 progress.stage = "gripper stop after the frame limit"
                 rig.gripper.stop()
             break
-    for kept in before:  # never touched: keep the last blank frames, the record of a miss
-        progress.frames.append(kept[0])
-        progress.times_s.append(kept[1])
-        progress.widths_mm.append(kept[2])
-        progress.forces_n.append(kept[3])
+    _keep(progress, before)  # never touched: the last blank frames are the record of a miss
 
 
 def _execute(rig: Rig, index: int, ctx: IterationContext, rng: np.random.Generator, progress: _Progress) -> None:

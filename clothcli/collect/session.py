@@ -120,6 +120,7 @@ class SessionResult:
 
 
 Event = Callable[[str, dict[str, Any]], None]
+RecordHook = Callable[[IterationRecord], bool]  # sees each record before it is stored; True: stop after storing
 
 
 def iteration_rng(seed: int, index: int) -> np.random.Generator:
@@ -265,8 +266,12 @@ def _counts_so_far(catalog: Catalog, session_id: str) -> SessionCounts:
 
 def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, policy: GripPolicy, sensor_id: str,
              counts: SessionCounts, stop: StopRequest, on_event: Event | None = None,
-             settings: PerceptionSettings | None = None) -> SessionResult:
-    """Iterations `start_index` … planned−1 on a connected rig; stops on request or after too many faults."""
+             settings: PerceptionSettings | None = None, on_record: RecordHook | None = None) -> SessionResult:
+    """Iterations `start_index` … planned−1 on a connected rig; stops on request or after too many faults.
+
+    `on_record` (closed-loop exploration) may add attrs to each record before its file is written, and
+    ends the session, as finished, by returning True.
+    """
     ctx = IterationContext(plan.garment_id, plan.session_id, sensor_id, policy, settings or PerceptionSettings())
     max_faults = rig.config.procedure.max_consecutive_faults
     emit = on_event or (lambda kind, payload: None)
@@ -278,6 +283,7 @@ def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, po
             emit("iteration_start", {"index": index})
             rig.begin_iteration(index)
             rec = run_iteration(rig, index, ctx, iteration_rng(plan.seed, index))
+            enough = bool(on_record(rec)) if on_record is not None else False
             store_iteration(catalog, rec)
             counts.add(rec.outcome, rec.contact, rec.n_frames, rec.fault_reason)
             emit("iteration", {"index": index, "record": rec, "counts": counts})
@@ -285,6 +291,8 @@ def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, po
                 return SessionResult(plan, start_index, counts, "aborted", sensor_id, message=(
                     f"stopped after {counts.consecutive_faults} consecutive device faults "
                     f"(procedure.max_consecutive_faults = {max_faults}); last: {counts.last_fault}"))
+            if enough:
+                return SessionResult(plan, start_index, counts, "finished", sensor_id)
     except KeyboardInterrupt:
         return SessionResult(plan, start_index, counts, "interrupted", sensor_id, abandoned_iteration=index)
     return SessionResult(plan, start_index, counts, "finished", sensor_id)
@@ -292,12 +300,17 @@ def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, po
 
 def collect(catalog: Catalog, plan: SessionPlan, resume: bool = False, stop: StopRequest | None = None,
             on_event: Event | None = None, garment_seed: int = DEFAULT_GARMENT_SEED,
-            settings: PerceptionSettings | None = None) -> SessionResult:
-    """Run (or continue) a session: garment set-up, rig, session row, loop, final status."""
+            settings: PerceptionSettings | None = None, kind: str = "collect", policy: GripPolicy | None = None,
+            on_record: RecordHook | None = None) -> SessionResult:
+    """Run (or continue) a session: garment set-up, rig, session row, loop, final status.
+
+    `kind`, `policy` and `on_record` are for closed-loop exploration ('explore' sessions, a policy object
+    such as the depth network, a per-trial stop rule); collection leaves them at their defaults.
+    """
     stop = stop or StopRequest()
     config = apply_device_overrides(load_rig(plan.rig_path), plan.device_overrides)
     sim_seed = prepare_garment(catalog, config, plan.garment_id, garment_seed)
-    policy = policy_by_name(plan.policy)
+    policy = policy or policy_by_name(plan.policy)
     rig = build_rig(config, seed=plan.seed, garment_id=plan.garment_id, garment_seed=sim_seed or 0)
     try:
         rig.connect()
@@ -314,7 +327,7 @@ def collect(catalog: Catalog, plan: SessionPlan, resume: bool = False, stop: Sto
             reconcile_session(catalog, plan.garment_id, plan.session_id)
             catalog.set_session_status(plan.session_id, "running")
         else:
-            catalog.create_session(plan.session_id, plan.garment_id, "collect", config.name, plan.seed, sensor_id,
+            catalog.create_session(plan.session_id, plan.garment_id, kind, config.name, plan.seed, sensor_id,
                                    plan.planned_iterations, plan.config_json(sim_seed))
         problems = recover(rig)  # gripper open, arm straight up to the safe height: a known start
         if problems:
@@ -323,7 +336,7 @@ def collect(catalog: Catalog, plan: SessionPlan, resume: bool = False, stop: Sto
         counts = _counts_so_far(catalog, plan.session_id)
         if on_event:
             on_event("start", {"plan": plan, "start_index": start, "counts": counts, "sensor_id": sensor_id})
-        result = run_loop(rig, catalog, plan, start, policy, sensor_id, counts, stop, on_event, settings)
+        result = run_loop(rig, catalog, plan, start, policy, sensor_id, counts, stop, on_event, settings, on_record)
         catalog.set_session_status(plan.session_id, result.status)
         return result
     finally:

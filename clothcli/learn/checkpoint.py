@@ -69,14 +69,14 @@ def check_schema(doc: dict[str, Any], schema: Schema, path: str | Path = "model"
     tag = doc.get("schema", {})
     if tag.get("schema_hash") != schema.content_hash:
         raise ModelError(f"{path}: model was trained under schema {tag.get('schema_hash')!r}, "
-                         f"this catalog's schema is {schema.content_hash!r}; retrain or use that schema")
+                         f"this clothcli's label schema is {schema.content_hash!r}; retrain or use that schema")
 
 
 def model_from_checkpoint(doc: dict[str, Any]) -> torch.nn.Module:
     """The network a checkpoint describes, with its weights, in eval mode."""
     from clothcli.learn.models import build_model
 
-    heads = {k: int(n) for k, n in zip(doc["head_keys"], doc["head_sizes"])}
+    heads = {k: int(n) for k, n in zip(doc["head_keys"], doc["head_sizes"], strict=True)}
     model = build_model(doc["network"], doc["arch"], heads, float(doc["config"].get("dropout", 0.5)))
     try:
         model.load_state_dict(doc["model_state"])

@@ -100,13 +100,3 @@ def all_reduce_sum(values: torch.Tensor, env: DistEnv) -> torch.Tensor:
         values = values.to(backend_device)
     return values
 
-
-def broadcast_flag(flag: bool, env: DistEnv) -> bool:
-    """Rank 0's decision to every rank (e.g. stop after an interruption) so that no rank waits forever."""
-    if not env.enabled:
-        return flag
-    t = torch.tensor([1.0 if flag else 0.0])
-    if dist.get_backend() == "nccl":
-        t = t.cuda()
-    dist.broadcast(t, src=0)
-    return bool(t.item() > 0.5)

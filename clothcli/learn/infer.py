@@ -22,6 +22,7 @@ import torch
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.models import DEPTH_HEAD
+from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
 from clothcli.perception.contact import judge_contact
 from clothcli.perception.frames import sequence_indices
@@ -31,7 +32,6 @@ from clothcli.store.recording import iteration_filename, open_iteration
 CONFIDENCE_PROPERTY = "washing_method"
 CONFIDENCE_THRESHOLD = 0.75
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
-GRIP_CLASSES = ("fail", "success")
 
 
 @dataclass

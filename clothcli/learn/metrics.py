@@ -75,7 +75,7 @@ def score_head(key: str, probs: np.ndarray, targets: np.ndarray, n_classes: int)
 def score_all(probs: dict[str, np.ndarray], targets: np.ndarray, keys: list[str], sizes: list[int]
               ) -> list[HeadScore]:
     return [score_head(k, probs[k], targets[:, j] if len(targets) else targets.reshape(0), n)
-            for j, (k, n) in enumerate(zip(keys, sizes))]
+            for j, (k, n) in enumerate(zip(keys, sizes, strict=True))]
 
 
 def mean_accuracy(scores: list[HeadScore]) -> float | None:

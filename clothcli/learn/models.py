@@ -20,8 +20,8 @@ import torch
 from torch import nn
 
 from clothcli.errors import ModelError
+from clothcli.learn.options import DEFAULT_ARCH, NETWORKS, PAPER_ARCH  # noqa: F401 - re-exported
 
-NETWORKS = ("tactile", "video", "depth")
 DEPTH_HEAD = "grip_success"
 
 
@@ -44,8 +44,6 @@ ARCHS: dict[str, ArchSpec] = {
     "vgg16": ArchSpec("vgg16", _VGG16, (7, 7), 4096, 2048, (224, 224), False),
     "vgg19": ArchSpec("vgg19", _VGG19, (7, 7), 4096, 2048, (224, 224), False),
 }
-PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
-DEFAULT_ARCH = "compact"
 
 
 def arch_spec(name: str) -> ArchSpec:

@@ -1,13 +1,16 @@
 """Wrinkle candidates: where to grip (the paper, Sec. III-C).
 
-A wrinkle stands above its surroundings, so the Laplacian of `D_W` is strongly negative along its top.
-The paper takes the high-derivative points of the Laplacian over three pyramid levels, so that narrow
-and wide wrinkles are both found; here each level's ridge strength (−Laplacian, in metres of the
-level's own pixels, which is the scale-normalized Laplacian) is thresholded at a few times its own
-noise level and thinned to local maxima, so the candidates are points on wrinkle tops rather than
-every pixel of a wrinkle. Candidates are kept only on the garment (cells clearly above the table) and
-inside the reachable box, and those closer than `min_separation_m` are merged (the strongest stays).
-Each carries its world x, y, the wrinkle-top height z, the wrinkle direction and the gripper yaw.
+A wrinkle stands above its surroundings, so the Laplacian of `D_W` is strongly negative along its top
+and positive along its foot, where it meets the flat cloth. The paper takes the high-derivative points
+of the Laplacian over three pyramid levels, so that narrow and wide wrinkles are both found, and picks
+one of them at random. Here each level's |Laplacian| (in metres of the level's own pixels, which is the
+scale-normalized Laplacian) is thresholded at a few times its own noise level and thinned to local
+maxima, separately for tops (−) and feet (+), so the candidates are points along the wrinkles rather
+than every pixel of them. `kinds="both"` (the default) is the paper's set: tops and feet, good and poor
+grips, which is what a learned grip policy must tell apart; `kinds="tops"` keeps only wrinkle tops.
+Candidates are kept only on the garment (cells clearly above the table) and inside the reachable box,
+and those closer than `min_separation_m` are merged (the strongest stays). Each carries its world x, y,
+the height z of the wrinkle top nearby (max of D_W within 6 mm), the wrinkle direction and the yaw.
 """
 
 from __future__ import annotations
@@ -32,8 +35,9 @@ class Candidates:
     z_m: np.ndarray  # wrinkle-top height at the point (max of D_W nearby)
     wrinkle_direction_rad: np.ndarray  # the direction the wrinkle runs, [-π/2, π/2)
     yaw_rad: np.ndarray  # the gripper yaw perpendicular to it, [-π/2, π/2)
-    strength_m: np.ndarray  # the ridge strength (−Laplacian at its level), metres
+    strength_m: np.ndarray  # |Laplacian| at its level, metres
     level: np.ndarray  # int (N,): pyramid level that found it (0 = finest)
+    top: np.ndarray | None = None  # bool (N,): a wrinkle top (−Laplacian); False: a wrinkle's foot (+)
 
     def __len__(self) -> int:
         return int(self.x_m.shape[0])
@@ -43,12 +47,13 @@ class Candidates:
         return np.stack([self.x_m, self.y_m, self.z_m], axis=1) if len(self) else np.zeros((0, 3))
 
     def take(self, keep: np.ndarray) -> Candidates:
-        return Candidates(*(np.asarray(getattr(self, f))[keep] for f in self.__dataclass_fields__))
+        values = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        return Candidates(**{f: None if v is None else np.asarray(v)[keep] for f, v in values.items()})
 
     @classmethod
     def empty(cls) -> Candidates:
         z = np.zeros(0)
-        return cls(z, z, z, z, z, z, np.zeros(0, np.int64))
+        return cls(z, z, z, z, z, z, np.zeros(0, np.int64), np.zeros(0, bool))
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,7 @@ class CandidateParams:
     """Tuning of the detector; the defaults suit a Kinect-2-like camera about 1 m above the table."""
 
     levels: int = N_LEVELS
+    kinds: str = "both"  # "both": wrinkle tops and feet (the paper's high-derivative points); "tops"
     garment_min_height_m: float = 0.003  # a cell above this (and not a speck) is garment, not table
     min_strength_m: float = 0.0008  # absolute floor on −Laplacian (metres at the level's pixels)
     noise_factor: float = 4.0  # ... and at least this many robust noise sigmas of the level
@@ -73,19 +79,25 @@ def _garment_mask(z: np.ndarray, known: np.ndarray, min_height_m: float) -> np.n
 
 
 def _level_maxima(level_z: np.ndarray, params: CandidateParams,
-                  on_garment: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(rows, cols, strength) of the ridge-strength local maxima of one pyramid level."""
-    ridge = -cv2.Laplacian(level_z, cv2.CV_32F, ksize=3)
-    values = ridge[on_garment]
+                  on_garment: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, strength, is_top) of the |Laplacian| local maxima of one pyramid level."""
+    lap = cv2.Laplacian(level_z, cv2.CV_32F, ksize=3)
+    values = lap[on_garment]
+    empty = np.zeros(0, np.int64)
     if values.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float32)
+        return empty, empty, np.zeros(0, np.float32), np.zeros(0, bool)
     median = float(np.median(values))
-    sigma = 1.4826 * float(np.median(np.abs(values - median)))
-    threshold = max(params.min_strength_m, median + params.noise_factor * sigma)
+    spread = params.noise_factor * 1.4826 * float(np.median(np.abs(values - median)))
     size = 2 * params.nms_radius_cells + 1
-    peak = (ridge >= cv2.dilate(ridge, np.ones((size, size), np.uint8))) & (ridge > threshold) & on_garment
-    rows, cols = np.nonzero(peak)
-    return rows, cols, ridge[rows, cols]
+    kernel = np.ones((size, size), np.uint8)
+    out = []
+    for sign in (-1.0, 1.0) if params.kinds == "both" else (-1.0,):
+        strength = sign * lap  # −1: tops (ridges), +1: feet
+        threshold = max(params.min_strength_m, sign * median + spread)
+        peak = (strength >= cv2.dilate(strength, kernel)) & (strength > threshold) & on_garment
+        rows, cols = np.nonzero(peak)
+        out.append((rows, cols, strength[rows, cols], np.full(rows.shape, sign < 0)))
+    return tuple(np.concatenate(parts) for parts in zip(*out, strict=True))  # type: ignore[return-value]
 
 
 def _in_reach(x: np.ndarray, y: np.ndarray, reach_xy_m: tuple[tuple[float, float], tuple[float, float]] | None,
@@ -131,25 +143,26 @@ def wrinkle_candidates(grid: WorldGrid,
     top_z = cv2.dilate(z0, np.ones((5, 5), np.uint8))
     level_z = cv2.GaussianBlur(z0, (0, 0), 1.0)
     level_mask = garment
-    rows_all, cols_all, strength_all, level_all, across_all = [], [], [], [], []
+    rows_all, cols_all, strength_all, level_all, across_all, top_all = [], [], [], [], [], []
     for level in range(p.levels):
         if level > 0:
             level_z = cv2.pyrDown(level_z)
             level_mask = cv2.resize(level_mask.astype(np.uint8), (level_z.shape[1], level_z.shape[0]),
                                     interpolation=cv2.INTER_NEAREST).astype(bool)
-        rows, cols, strength = _level_maxima(level_z, p, level_mask)
+        rows, cols, strength, is_top = _level_maxima(level_z, p, level_mask)
         if rows.size == 0:
             continue
         sigma = max(p.orientation_window_m / (grid.cell_m * 2**level) / 2.0, 1.0)
         across, coherence = gradient_orientation(level_z, sigma)
         clear = coherence[rows, cols] >= p.min_coherence  # one clear direction: a wrinkle, not a corner
-        rows, cols, strength = rows[clear], cols[clear], strength[clear]
+        rows, cols, strength, is_top = rows[clear], cols[clear], strength[clear], is_top[clear]
         scale = 2**level
         rows_all.append(np.minimum(rows * scale + (scale - 1) // 2, grid.shape[0] - 1))
         cols_all.append(np.minimum(cols * scale + (scale - 1) // 2, grid.shape[1] - 1))
         strength_all.append(strength)
         level_all.append(np.full(rows.shape, level, np.int64))
         across_all.append(across[rows, cols])
+        top_all.append(is_top)
     if not rows_all:
         return Candidates.empty()
     rows, cols = np.concatenate(rows_all), np.concatenate(cols_all)
@@ -164,5 +177,5 @@ def wrinkle_candidates(grid: WorldGrid,
         x_m=x[chosen], y_m=y[chosen], z_m=top_z[rows[chosen], cols[chosen]].astype(np.float64),
         wrinkle_direction_rad=np.asarray(direction, np.float64),
         yaw_rad=np.asarray(gripper_yaw_rad(direction), np.float64),
-        strength_m=strength[chosen], level=level[chosen],
+        strength_m=strength[chosen], level=level[chosen], top=np.concatenate(top_all)[chosen],
     )

@@ -3,11 +3,15 @@
 The queue is fixed when the review starts (so `b` can go back to an iteration just decided); each
 iteration's state is re-read from the catalog when it is shown, so another reviewer's verdict shows up.
 A note (`n`) is kept for the iteration on screen and saved with the verdict given next.
+
+While the reviewer looks at one iteration, a worker thread reads the next recording and renders its
+preview (file work only; the catalog connection stays on the main thread), so the next one shows at once.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,10 +20,12 @@ from rich.table import Table
 from rich.text import Text
 
 from clothcli.errors import RecordingError
-from clothcli.review.inspect import Inspection, auto_text, effective_text, inspect_row, review_text
+from clothcli.perception.contact import ContactVerdict, judge_contact
+from clothcli.review.inspect import Inspection, auto_text, effective_text, review_text
 from clothcli.review.keys import KeyReader
 from clothcli.review.verdicts import SOURCE_PERSON
 from clothcli.store.catalog import Catalog, IterationRow
+from clothcli.store.recording import IterationRecord, read_iteration
 from clothcli.viz.preview import render_preview
 from clothcli.viz.terminal import show_image
 
@@ -49,14 +55,30 @@ class ReviewLoop:
         self.summary = ReviewSummary()
 
     def run(self) -> ReviewSummary:
-        pos = 0
-        while 0 <= pos < len(self.rows):
-            step = self._review_one(pos)
-            if step is None:
-                return self.summary
-            pos += step
-        self.summary.finished = True
-        return self.summary
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="review-preview")
+        self._prepared: dict[int, Future] = {}
+        try:
+            pos = 0
+            while 0 <= pos < len(self.rows):
+                step = self._review_one(pos)
+                if step is None:
+                    return self.summary
+                pos += step
+            self.summary.finished = True
+            return self.summary
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def _prepare(self, row: IterationRow) -> None:
+        """Start reading `row`'s recording and rendering its preview in the worker, if not started yet."""
+        if row.id not in self._prepared:
+            self._prepared[row.id] = self._pool.submit(
+                _prepare_files, self.catalog.iteration_path(row), self.preview_dir / f"preview_{row.id}.png")
+
+    def _take(self, row: IterationRow) -> Future:
+        """The prepared (record, contact analysis, preview PNG); handed over, so memory holds ~two records."""
+        self._prepare(row)
+        return self._prepared.pop(row.id)
 
     def _review_one(self, pos: int) -> int | None:
         """Show rows[pos] and handle keys until one moves on: +1, -1, or None to quit."""
@@ -109,15 +131,24 @@ class ReviewLoop:
 
     def _show(self, pos: int, row: IterationRow) -> None:
         self.console.rule(Text(f"{pos + 1}/{len(self.rows)}  {row.ref}  (id {row.id})", style="bold"))
+        future = self._take(row)
+        if pos + 1 < len(self.rows):
+            self._prepare(self.rows[pos + 1])
         try:
-            insp = inspect_row(self.catalog, row)
+            rec, analysis, preview = future.result()
         except RecordingError as exc:
             self.console.print(f"[red]cannot read the recording:[/] {exc}", highlight=False)
             self.console.print(_row_table(row))
             return
+        insp = Inspection(rec, self.catalog.iteration_path(row), row, analysis, self.catalog.review_history(row.id))
         self.console.print(_inspection_table(insp, self.notes.get(row.id, "")))
-        preview = render_preview(insp.rec, insp.analysis, self.preview_dir / f"preview_{row.id}.png")
         show_image(self.console, preview, self.show_images)
+
+
+def _prepare_files(path: Path, preview_path: Path) -> tuple[IterationRecord, ContactVerdict, Path]:
+    rec = read_iteration(path)
+    analysis = judge_contact(rec.frames_rgb, rec.background_rgb)
+    return rec, analysis, render_preview(rec, analysis, preview_path)
 
 
 def _row_table(row: IterationRow) -> Table:

@@ -20,6 +20,7 @@ from clothcli.viz import draw
 GRID_ROWS, GRID_COLS = 3, 6
 SHEET_SIZE_IN = (16.0, 11.5)
 SHEET_DPI = 110
+MAX_ATTRIBUTE_LINES = 32
 
 
 def render_contact_sheet(rec: IterationRecord, verdict: ContactVerdict, title: str,
@@ -90,6 +91,9 @@ def _draw_reference_column(fig: Figure, spec, rec: IterationRecord, max_contact_
 def _draw_attributes(ax, attributes: list[tuple[str, str]]) -> None:
     ax.axis("off")
     ax.set_title("attributes", fontsize=10)
+    if len(attributes) > MAX_ATTRIBUTE_LINES:  # a long review history must not squeeze the pictures
+        hidden = len(attributes) - MAX_ATTRIBUTE_LINES + 1
+        attributes = attributes[: MAX_ATTRIBUTE_LINES - 1] + [("…", f"{hidden} more (clothcli show)")]
     width = max((len(k) for k, _ in attributes), default=0)
     lines = [f"{k.ljust(width)}  {_clip(v)}" for k, v in attributes]
     ax.text(0.0, 1.0, "\n".join(lines), family="monospace", fontsize=7.5, va="top", ha="left",

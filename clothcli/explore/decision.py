@@ -1,0 +1,81 @@
+"""What an exploration concludes from its trials: pure functions on class-probability arrays.
+
+A trial is confident when it touched the cloth (contact) and the washing method's top probability
+reaches the threshold (the paper: 0.75). The paper's robot stops at that trial and keeps its
+prediction ("last confident"). When no trial gets there within the trial budget, the most confident
+trial with contact stands in (a choice the paper does not describe; marked 'fallback').
+`fuse` is beyond the paper: the normalised product of the contact trials' probabilities, i.e. Bayes
+with a flat prior over independent touches of the same garment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CONFIDENCE_KEY = "washing_method"
+
+Probs = dict[str, np.ndarray]  # property key → class probabilities (sum 1)
+
+
+@dataclass(frozen=True)
+class TrialView:
+    """What the decision needs of one trial: contact, and the tactile network's output (None: no frames)."""
+
+    contact: bool
+    probs: Probs | None
+
+
+@dataclass(frozen=True)
+class Decision:
+    probs: Probs | None  # None: no trial produced a prediction at all
+    decided_by: int | None  # index of the trial whose prediction stands (None when fused or nothing)
+    method: str  # 'confident', 'fallback', 'fused', 'none'
+    confident: bool  # whether the answer reaches the threshold (the fused one judged on its own)
+
+
+def confidence(probs: Probs | None, key: str = CONFIDENCE_KEY) -> float:
+    return float(np.max(probs[key])) if probs is not None and key in probs else 0.0
+
+
+def is_confident(trial: TrialView, threshold: float, key: str = CONFIDENCE_KEY) -> bool:
+    """Only a trial with contact can be confident: a miss's blank frames say nothing of the cloth."""
+    return bool(trial.contact and trial.probs is not None and confidence(trial.probs, key) >= threshold)
+
+
+def last_confident(trials: list[TrialView], threshold: float, key: str = CONFIDENCE_KEY) -> Decision:
+    confident = [i for i, t in enumerate(trials) if is_confident(t, threshold, key)]
+    if confident:
+        i = confident[-1]
+        return Decision(trials[i].probs, i, "confident", True)
+    with_probs = [i for i, t in enumerate(trials) if t.probs is not None]
+    pool = [i for i in with_probs if trials[i].contact] or with_probs
+    if not pool:
+        return Decision(None, None, "none", False)
+    best = max(pool, key=lambda i: (confidence(trials[i].probs, key), -i))  # ties: the earliest
+    return Decision(trials[best].probs, best, "fallback", False)
+
+
+def normalised_product(stack: list[np.ndarray]) -> np.ndarray:
+    """Elementwise product of probability vectors, renormalised (in log space: many small numbers)."""
+    log = np.log(np.clip(np.asarray(stack, np.float64), 1e-12, None)).sum(0)
+    e = np.exp(log - log.max())
+    return e / e.sum()
+
+
+def fuse(trials: list[TrialView], threshold: float, key: str = CONFIDENCE_KEY) -> Decision:
+    """Normalised product over the trials with contact (over all with a prediction if none had contact)."""
+    with_probs = [t for t in trials if t.probs is not None]
+    used = [t for t in with_probs if t.contact] or with_probs
+    if not used:
+        return Decision(None, None, "none", False)
+    probs = {k: normalised_product([t.probs[k] for t in used]) for k in used[0].probs}
+    return Decision(probs, None, "fused", confidence(probs, key) >= threshold)
+
+
+def first_trial(trials: list[TrialView], threshold: float, key: str = CONFIDENCE_KEY) -> Decision:
+    """'Without re-trial': the first trial's prediction, whatever its quality."""
+    if not trials or trials[0].probs is None:
+        return Decision(None, None, "none", False)
+    return Decision(trials[0].probs, 0, "first", is_confident(trials[0], threshold, key))

@@ -1,0 +1,179 @@
+"""The paper's Table III for this data: closed-loop exploration of unseen garments, several times each.
+
+Each exploration's trials give three answers at once, so the columns are paired (same trials, same
+garments, same seeds): 'without re-trial' is the first trial's prediction whatever its quality, 'with
+re-trial' the last confident trial's (the paper's robot), 'fused' the normalised product of the contact
+trials' probabilities (beyond the paper). A garment is 'easy' when its explorations took fewer than two
+trials on average, as the paper defines it. Ground truth: the catalog's current labels (sim_truth on
+the simulated rig, a person's labels where given).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from clothcli.collect.session import StopRequest
+from clothcli.errors import ClothError, DeviceError
+from clothcli.explore.compare import Comparison, paired_grips
+from clothcli.explore.decision import Decision
+from clothcli.explore.loop import ExploreModels, ExploreSettings, explore_garment
+from clothcli.learn.checkpoint import load_checkpoint
+from clothcli.learn.splits import Split
+from clothcli.schema import Schema
+from clothcli.store.catalog import Catalog
+
+COLUMNS = ("first", "retrial", "fused")  # without re-trial, with re-trial (last confident), fused
+EXPLORATION_STREAM = 0xE7_9105
+BASELINE_POLICY = "random"
+
+
+class EvaluationInterrupted(ClothError):
+    exit_code = 130
+
+
+def exploration_seed(seed: int, garment_id: int, repeat: int) -> int:
+    return int(np.random.SeedSequence([int(seed), int(garment_id), int(repeat), EXPLORATION_STREAM])
+               .generate_state(1)[0] >> 1)
+
+
+def resolve_garments(catalog: Catalog, spec: str, tactile_model_path: str, schema: Schema) -> list[int]:
+    """'test': the unseen garments of the tactile model's split; 'all'; or a comma list of ids. Each must
+    have labels (the ground truth)."""
+    spec = spec.strip()
+    if spec == "test":
+        split = Split.from_dict(load_checkpoint(tactile_model_path)["split"])
+        ids = sorted(split.test_garments)
+        if not ids:
+            raise ClothError(f"{tactile_model_path}: its split has no unseen (test) garments")
+    elif spec == "all":
+        ids = sorted(int(g["garment_id"]) for g in catalog.garments())
+    else:
+        try:
+            ids = sorted({int(part) for part in spec.split(",") if part.strip()})
+        except ValueError:
+            raise ClothError(f"--garments {spec!r}: give 'test', 'all' or ids like 3,7,12") from None
+    if not ids:
+        raise ClothError(f"--garments {spec!r}: no garments")
+    for gid in ids:
+        if catalog.garment(gid) is None:
+            raise ClothError(f"garment {gid} is not in the catalog at {catalog.root}")
+        if not catalog.labels(gid, schema):
+            raise ClothError(f"garment {gid} has no labels under this schema: no ground truth to score against")
+    return ids
+
+
+@dataclass
+class ExplorationOutcome:
+    garment_id: int
+    repeat: int
+    session_id: str
+    seed: int
+    trials: int
+    contacts: list[bool]
+    confident: bool  # the re-trial answer reached the threshold
+    correct: dict[str, dict[str, bool]]  # column → property key → whether the answer matched the label
+
+
+def score(decision: Decision, truth: dict[str, int]) -> dict[str, bool]:
+    """Per labelled property: right or wrong (no prediction at all counts as wrong)."""
+    probs = decision.probs
+    return {key: bool(probs is not None and key in probs and int(np.argmax(probs[key])) == int(label))
+            for key, label in truth.items()}
+
+
+@dataclass
+class TableThree:
+    garments: list[int]
+    repeats: int
+    seed: int
+    settings: ExploreSettings
+    names: dict[str, str]
+    chance: dict[str, float]
+    outcomes: list[ExplorationOutcome] = field(default_factory=list)
+    comparison: Comparison | None = None
+
+    def trials_by_garment(self) -> dict[int, float]:
+        out: dict[int, list[int]] = {}
+        for o in self.outcomes:
+            out.setdefault(o.garment_id, []).append(o.trials)
+        return {g: float(np.mean(v)) for g, v in out.items()}
+
+    @property
+    def easy_garments(self) -> list[int]:
+        return sorted(g for g, mean in self.trials_by_garment().items() if mean < 2.0)
+
+    @property
+    def easy_share(self) -> float:
+        by = self.trials_by_garment()
+        return len(self.easy_garments) / len(by) if by else 0.0
+
+    @property
+    def mean_trials(self) -> float:
+        return float(np.mean([o.trials for o in self.outcomes])) if self.outcomes else 0.0
+
+    @property
+    def confident_share(self) -> float:
+        return float(np.mean([o.confident for o in self.outcomes])) if self.outcomes else 0.0
+
+    def accuracy(self, column: str, key: str, garments: list[int] | None = None) -> float | None:
+        keep = None if garments is None else set(garments)
+        hits = [o.correct[column][key] for o in self.outcomes
+                if key in o.correct[column] and (keep is None or o.garment_id in keep)]
+        return float(np.mean(hits)) if hits else None
+
+    def mean_accuracy(self, column: str, garments: list[int] | None = None) -> float | None:
+        values = [a for a in (self.accuracy(column, k, garments) for k in self.names) if a is not None]
+        return float(np.mean(values)) if values else None
+
+    def summary_line(self) -> str:
+        return (f"{len(self.outcomes)} explorations ({len(self.garments)} garments × {self.repeats}); "
+                f"mean trials {self.mean_trials:.2f}; easy garments (< 2 trials on average) "
+                f"{self.easy_share:.0%}; confident {self.confident_share:.0%}; threshold "
+                f"{self.settings.threshold:.2f}, at most {self.settings.max_trials} trials")
+
+
+Event = Callable[[str, dict[str, Any]], None]
+
+
+def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int], repeats: int, seed: int,
+                   settings: ExploreSettings, schema: Schema, compare: bool = False, stop: StopRequest | None = None,
+                   on_event: Event | None = None) -> TableThree:
+    """`repeats` explorations of each garment (seeded by (seed, garment, repeat)); with `compare`, each is
+    followed by the same number of random-choice grips on the same seed (same cloth, same sensor)."""
+    from clothcli.collect.policies import policy_by_name
+
+    stop = stop or StopRequest()
+    emit = on_event or (lambda kind, payload: None)
+    result = TableThree(list(garments), repeats, seed, settings, {p.key: p.name for p in schema.properties},
+                        {p.key: p.chance for p in schema.properties},
+                        comparison=Comparison("depth_net", BASELINE_POLICY) if compare else None)
+    total = len(garments) * repeats
+    for gid in garments:
+        truth = catalog.labels(gid, schema)
+        for repeat in range(repeats):
+            ex = explore_garment(catalog, gid, models, settings, exploration_seed(seed, gid, repeat), stop, emit,
+                                 extra={"purpose": "table_iii", "evaluation_seed": seed, "repeat": repeat})
+            _check_status(ex.status, ex.message, len(result.outcomes), total, ex.session_id)
+            outcome = ExplorationOutcome(
+                gid, repeat, ex.session_id, ex.seed, len(ex.trials), ex.contacts, ex.retrial.confident,
+                {"first": score(ex.first, truth), "retrial": score(ex.retrial, truth),
+                 "fused": score(ex.fused, truth)})
+            if result.comparison is not None and ex.trials:
+                baseline, status, session_id = paired_grips(catalog, ex, policy_by_name(BASELINE_POLICY), stop)
+                _check_status(status, "", len(result.outcomes), total, session_id)
+                result.comparison.add([(t.contact, t.outcome) for t in ex.trials], baseline)
+            result.outcomes.append(outcome)
+            emit("exploration", {"exploration": ex, "outcome": outcome})
+    return result
+
+
+def _check_status(status: str, message: str, done: int, total: int, session_id: str) -> None:
+    if status == "interrupted":
+        raise EvaluationInterrupted(f"evaluation interrupted after {done} of {total} explorations; every finished "
+                                    f"trial is stored (last session {session_id})")
+    if status == "aborted":
+        raise DeviceError(f"evaluation stopped: session {session_id} aborted: {message}")
