@@ -22,14 +22,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
-def _median_ms(fn, repeats: int) -> float:
+def _median_ms(fn, repeats: int) -> tuple[float, float]:
+    """(wall, CPU) milliseconds, medians. CPU time (all threads) shows the cost on a busy shared machine."""
     fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
 
 
 def sim_depth_frames(n: int) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
@@ -55,15 +57,18 @@ def bench_candidates(repeats: int) -> None:
     ws = load_rig().workspace
     spec = GridSpec.from_workspace(ws)
     frames, K, T = sim_depth_frames(8)
-    per_frame, counts = [], []
+    per_frame, per_frame_cpu, counts = [], [], []
     for depth in frames:
         def step(depth=depth):
             grid = depth_to_world_grid(depth, K, T, spec)
             return wrinkle_candidates(grid, (ws.x_m, ws.y_m), 0.02)
-        per_frame.append(_median_ms(step, repeats))
+        wall_ms, cpu_ms = _median_ms(step, repeats)
+        per_frame.append(wall_ms)
+        per_frame_cpu.append(cpu_ms)
         counts.append(len(step()))
-    print(f"candidates: {np.median(per_frame):.2f} ms per 512x424 frame (median over {len(frames)} garments x "
-          f"{repeats}; worst garment {max(per_frame):.2f} ms), grid {spec.shape[1]}x{spec.shape[0]} cells at "
+    print(f"candidates: {np.median(per_frame):.2f} ms per 512x424 frame, {np.median(per_frame_cpu):.2f} ms CPU "
+          f"(median over {len(frames)} garments x {repeats}; worst garment {max(per_frame):.2f} ms), "
+          f"grid {spec.shape[1]}x{spec.shape[0]} cells at "
           f"{spec.resolution_mm} mm, {np.median(counts):.0f} candidates per frame  [target <= 10 ms]")
 
 
@@ -94,9 +99,10 @@ def bench_writer(repeats: int) -> None:
     rec.gripper_force_n = np.linspace(0, 20, 25).astype(np.float32)
     with tempfile.TemporaryDirectory() as tmp:
         paths = iter(Path(tmp) / f"iter_{i:04d}.h5" for i in range(repeats + 2))
-        ms = _median_ms(lambda: write_iteration(next(paths), rec), repeats)
+        ms, cpu_ms = _median_ms(lambda: write_iteration(next(paths), rec), repeats)
         size_mb = sum(p.stat().st_size for p in Path(tmp).glob("*.h5")) / (repeats + 1) / 1e6
-    print(f"writer: {25 / (ms / 1e3):.0f} frames/s of 640x480x3 (25-frame iteration in {ms:.1f} ms, deflate level "
+    print(f"writer: {25 / (ms / 1e3):.0f} frames/s of 640x480x3 (25-frame iteration in {ms:.1f} ms, "
+          f"{cpu_ms / 25:.1f} ms CPU per frame, deflate level "
           f"{DEFAULT_DEFLATE_LEVEL}, {size_mb:.1f} MB per file, {25 * 640 * 480 * 3 / 1e6:.1f} MB raw)  "
           f"[target >= 300 frames/s]")
 

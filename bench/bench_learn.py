@@ -1,7 +1,7 @@
 """Learning benchmarks: DataLoader throughput from the HDF5 store vs the same frames from memory,
 training steps/s of the compact networks, and inference latency per recording on CPU.
 
-    .venv/bin/python bench/bench_learn.py                 # a synthetic store (64 iterations, 320x240)
+    .venv/bin/python bench/bench_learn.py                 # a synthetic store (24 valid of 32 iterations, 320x240)
     .venv/bin/python bench/bench_learn.py --data DIR      # an existing store (e.g. the simulated benchmark)
 """
 
@@ -89,7 +89,7 @@ def steps_per_s(network: str, batch: int, keys: dict[str, int], steps: int = 8) 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, help="an existing store (default: a synthetic one)")
-    parser.add_argument("--items", type=int, default=64, help="iterations to load")
+    parser.add_argument("--items", type=int, default=24, help="iterations to load")
     args = parser.parse_args()
     console = Console()
     schema = load_schema()
@@ -99,7 +99,7 @@ def main() -> None:
         if root is None:
             from learn_store import make_learn_store
 
-            root = make_learn_store(Path(tmp) / "data", n_garments=8, iterations=10, n_frames=15, height=240,
+            root = make_learn_store(Path(tmp) / "data", n_garments=4, iterations=8, n_frames=15, height=240,
                                     width=320)
         with Catalog.open(root, create=False) as catalog:
             samples = collect_samples(catalog, schema, "tactile")[: args.items]

@@ -12,14 +12,13 @@ On a synthetic iteration the size the simulated rig records (30 frames of 640×4
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from bench_collect import _median_ms  # noqa: E402  (the same timing helper)
 from factories import make_record  # noqa: E402
 
 from clothcli.review.export import render_sheet  # noqa: E402
@@ -27,16 +26,6 @@ from clothcli.review.inspect import inspect_row  # noqa: E402
 from clothcli.store.catalog import Catalog  # noqa: E402
 from clothcli.store.recording import iteration_filename, write_iteration  # noqa: E402
 from clothcli.viz.preview import render_preview  # noqa: E402
-
-
-def _median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1000)
-    return statistics.median(times)
 
 
 def main() -> None:

@@ -1,56 +1,69 @@
-"""Simulator speed: GelSight render per 640x480 frame, and a whole simulated iteration (one core).
+"""Simulator speed: GelSight render per 640x480 frame, and a whole simulated iteration, on one core.
 
-Run: .venv/bin/python bench/bench_sim.py   (prints the figures; the machine should be quiet)
+Run: .venv/bin/python bench/bench_sim.py   (prints the figures; best of several rounds, wall and CPU time,
+because the machine may be shared: the CPU time of this one-threaded process is the one-core figure)
 """
 
 from __future__ import annotations
 
 import os
-import time
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import time  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from clothcli.rig.config import load_rig  # noqa: E402
 from clothcli.sim.oracle import oracle_grasp  # noqa: E402
+from clothcli.sim.press import build_press  # noqa: E402
 from clothcli.sim.world import World  # noqa: E402
 
 cv2.setNumThreads(1)
+ROUNDS = 5
+
+
+def best_of(fn, n: int) -> tuple[float, float]:
+    """(best wall, best CPU) seconds per call over ROUNDS rounds of n calls."""
+    walls, cpus = [], []
+    for _ in range(ROUNDS):
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            fn()
+        walls.append((time.perf_counter() - w0) / n)
+        cpus.append((time.process_time() - c0) / n)
+    return min(walls), min(cpus)
 
 
 def main() -> None:
     world = World(load_rig(), 3, 0, 0)
-    frames, _, kind = oracle_grasp(world, 0)  # warm up, builds the press geometry
     world.begin_iteration(1)
-    oracle_grasp(world, 0)
+    oracle_grasp(world, 0)  # warm up: builds the sensor's tables
     world.begin_closure(4.0, 20.0)
-    press_force = 12.0
-    if world.closure.outcome.kind == "miss":
-        print("fold missed; pick another")
-    from clothcli.sim.press import build_press
     sensor = world.sensor
     press = build_press(world.garment, world.closure.outcome, sensor.optics.dome_mm, sensor.optics.mm_per_px,
                         np.random.default_rng(0))
-    ind = press.indentation(press_force)
+    indentation = press.indentation(12.0)
     rng = np.random.default_rng(1)
-    n = 30
-    t0 = time.perf_counter()
-    for _ in range(n):
-        sensor.render(ind, press.shear_dir, 0.1, rng)
-    per_frame = (time.perf_counter() - t0) / n
-    print(f"GelSight render 640x480 (contact share {float((ind > 0).mean()):.2f}): {per_frame * 1e3:.1f} ms/frame")
-    times, counts = [], []
-    for it in range(2, 8):
-        t0 = time.perf_counter()
+    wall, cpu = best_of(lambda: sensor.render(indentation, press.shear_dir, 0.1, rng), 20)
+    share = float((indentation > 0).mean())
+    print(f"GelSight render 640x480, contact frame (contact share {share:.2f}): "
+          f"{wall * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU per frame")
+    wall, cpu = best_of(lambda: sensor.blank(rng), 20)
+    print(f"GelSight render 640x480, blank frame: {wall * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU per frame")
+    walls, cpus, counts = [], [], []
+    for it in range(2, 2 + 3 * ROUNDS):
+        w0, c0 = time.perf_counter(), time.process_time()
         world.begin_iteration(it)
         world.depth_image()
-        frames, _, kind = oracle_grasp(world, it)
-        times.append(time.perf_counter() - t0)
+        frames, _, _ = oracle_grasp(world, it)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
         counts.append(len(frames))
-    print(f"whole iteration (scene, depth, physics, all frames): median {np.median(times):.3f} s "
-          f"for {int(np.median(counts))} frames (min {min(times):.3f} s)")
+    print(f"whole iteration (scene, depth image, physics, all frames; median {int(np.median(counts))} frames): "
+          f"median {np.median(walls):.3f} s wall / {np.median(cpus):.3f} s CPU, best {min(walls):.3f} s wall")
 
 
 if __name__ == "__main__":

@@ -57,6 +57,7 @@ def _run(tmp_path, n=2, policy=None, **rig_changes):
 
 def test_grip_points_stay_inside_a_small_workspace(tmp_path):
     recs, rig = _run(tmp_path, n=3, workspace={"x_m": [-0.06, 0.06], "y_m": [-0.05, 0.05]})
+    assert any(rec.outcome != "fault" for rec in recs)  # some wrinkle lies inside; the others are skipped
     for rec in recs:
         if rec.outcome == "fault":
             assert "no reachable wrinkle candidate" in rec.fault_reason

@@ -36,8 +36,9 @@ def ctrl_c_finishes_iteration(stop: StopRequest):
 
     def handler(signum: int, frame: Any) -> None:
         if stop.requested:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            raise KeyboardInterrupt
+            if stop.in_flight:  # between iterations there is nothing to abandon: the session is stopping
+                raise KeyboardInterrupt
+            return
         stop.request()
         err_console.print("[yellow]stopping after the iteration in flight (Ctrl-C again abandons it)[/]")
 
@@ -117,15 +118,18 @@ def register(app: typer.Typer) -> None:
                 plan = new_plan(garment_id, DEFAULT_ITERATIONS if iterations is None else iterations, rig, seed, policy)
             stop, view = StopRequest(), LiveView()
             started = time.monotonic()
-            with ctrl_c_finishes_iteration(stop), view.progress:
-                result = collect(catalog, plan, resume=bool(resume), stop=stop, on_event=view)
-            console.print(summary_table(result, time.monotonic() - started))
+            with ctrl_c_finishes_iteration(stop):  # held until the resume hint is out
+                with view.progress:
+                    result = collect(catalog, plan, resume=bool(resume), stop=stop, on_event=view)
+                console.print(summary_table(result, time.monotonic() - started))
+                if result.status == "interrupted":
+                    lost = (f"iteration {result.abandoned_iteration} was abandoned (no file); "
+                            if result.abandoned_iteration is not None else "")
+                    err_console.print(f"[yellow]session interrupted;[/] {lost}resume with: {result.resume_command}",
+                                      highlight=False, soft_wrap=True)
+                    raise typer.Exit(InterruptedSession.exit_code)
         finally:
             catalog.close()
-        if result.status == "interrupted":
-            lost = (f"iteration {result.abandoned_iteration} was abandoned (no file); "
-                    if result.abandoned_iteration is not None else "")
-            raise InterruptedSession(f"session interrupted; {lost}resume with: {result.resume_command}")
         if result.status == "aborted":
             raise DeviceError(f"session aborted: {result.message}; resume with: {result.resume_command}")
 

@@ -48,6 +48,7 @@ class StopRequest:
     def __init__(self, event: Any = None) -> None:
         self._requested = False
         self.event = event  # a multiprocessing Event shared with a dataset's parent process, or None
+        self.in_flight = False  # an iteration is running (only then can a second Ctrl-C abandon one)
 
     def request(self) -> None:
         self._requested = True
@@ -281,10 +282,12 @@ def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, po
             if stop.requested:
                 return SessionResult(plan, start_index, counts, "interrupted", sensor_id)
             emit("iteration_start", {"index": index})
+            stop.in_flight = True
             rig.begin_iteration(index)
             rec = run_iteration(rig, index, ctx, iteration_rng(plan.seed, index))
             enough = bool(on_record(rec)) if on_record is not None else False
             store_iteration(catalog, rec)
+            stop.in_flight = False
             counts.add(rec.outcome, rec.contact, rec.n_frames, rec.fault_reason)
             emit("iteration", {"index": index, "record": rec, "counts": counts})
             if counts.consecutive_faults >= max_faults:
@@ -294,6 +297,7 @@ def run_loop(rig: Rig, catalog: Catalog, plan: SessionPlan, start_index: int, po
             if enough:
                 return SessionResult(plan, start_index, counts, "finished", sensor_id)
     except KeyboardInterrupt:
+        stop.in_flight = False
         return SessionResult(plan, start_index, counts, "interrupted", sensor_id, abandoned_iteration=index)
     return SessionResult(plan, start_index, counts, "finished", sensor_id)
 

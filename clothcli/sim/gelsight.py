@@ -26,6 +26,7 @@ FULL_WIDTH, FULL_HEIGHT = 640, 480
 DEFAULT_PIXMM = 0.0295  # mm per pixel of the real sensor at 640x480
 GEL_SPREAD_SIGMAS_REL = (0.006, 0.015)  # gel relaxation blur, fraction of the image width
 GEL_SPREAD_KEEP = (0.8, 0.5)  # how much of the indentation each blur level keeps
+GEL_SPREAD_STEP = 4  # the relaxation is blurred at 1/4 of the resolution
 
 
 def taxim_calib_dir() -> Path | None:
@@ -83,10 +84,30 @@ def analytic_calibration() -> Calibration:
 _LIGHTS = np.array([[math.cos(a) * math.cos(math.radians(30)), math.sin(a) * math.cos(math.radians(30)),
                      math.sin(math.radians(30))] for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)], np.float32)
 _LAMBERT_GAIN = 120.0
+ANALYTIC_BINS = 125
+FLAT_SLOPE = 2e-3  # slopes below this change nothing (the calibration's flat bin)
+SLOPE_LUT_SIZE = 2048  # gradient grid of the slope → bin look-up table
+SLOPE_LUT_RANGE = 3.0  # |slope| covered (72°); steeper slopes clamp to the edge, as the calibration's last bin
+TILE_PX = 32  # full-resolution pixels per tile of the per-tile colour table
+
+
+def lambertian_change(d_row: np.ndarray, d_col: np.ndarray) -> np.ndarray:
+    """Three-light Lambertian intensity change (…, 3) for surface slopes (the fallback optics)."""
+    norm = 1.0 / np.sqrt(1.0 + d_row**2 + d_col**2)
+    normals = np.stack([-d_col * norm, -d_row * norm, norm], axis=-1)
+    return (_LAMBERT_GAIN * (normals @ _LIGHTS.T - _LIGHTS[:, 2])).astype(np.float32)
 
 
 class OpticalModel:
-    """Maps a gel indentation field to the intensity change of each pixel, at one render resolution."""
+    """Maps a gel indentation field to the intensity change of each pixel, at one render resolution.
+
+    Speed (WHY the tables): the calibration gives, per slope bin, a quadratic in the pixel position. Rather
+    than evaluate 18 polynomial terms per pixel, two look-ups do it: the Sobel filter writes the slopes
+    straight into coordinates of a (gradient grid → bin) table read with `cv2.remap`, and a per-tile table
+    holds every bin's colour change at the tile's centre (32 px tiles: mean error 0.2 levels, under the
+    sensor noise), packed as 4 × int8 so one `np.take` fetches a pixel's RGB. `intensity_change_exact`
+    keeps the per-pixel polynomial for checking.
+    """
 
     def __init__(self, calibration: Calibration, width: int = FULL_WIDTH, height: int = FULL_HEIGHT):
         self.calibration, self.width, self.height = calibration, int(width), int(height)
@@ -94,31 +115,79 @@ class OpticalModel:
         size = (self.width, self.height)
         self.background_rgb = cv2.resize(calibration.background_rgb, size, interpolation=cv2.INTER_AREA)
         self.dome_mm = cv2.resize(calibration.dome_mm, size, interpolation=cv2.INTER_AREA)
-        # polynomial features of every pixel, in the calibration's full-resolution pixel coordinates
-        sx, sy = FULL_WIDTH / self.width, FULL_HEIGHT / self.height
-        yy, xx = np.mgrid[0:self.height, 0:self.width].astype(np.float32)
-        x, y = (xx.ravel() + 0.5) * sx - 0.5, (yy.ravel() + 0.5) * sy - 0.5
-        self.features = np.stack([x * x, y * y, x * y, x, y, np.ones_like(x)], axis=1).astype(np.float32)
-        if calibration.poly is not None:
-            bins = calibration.bins
-            self.mag_step = 0.5 * math.pi / (bins - 1)
-            self.dir_step = 2.0 * math.pi / (bins - 1)
-            flat_bin = int(math.floor(math.pi / self.dir_step))  # zero slope: magnitude 0, direction 0
-            self.flat_rgb = np.einsum("nk,kc->nc", self.features, calibration.poly[flat_bin]).astype(np.float32)
-        s = 3
-        self._spread_sigmas = tuple(max(r * self.width / s, 0.5) for r in GEL_SPREAD_SIGMAS_REL)
+        self.bins = calibration.bins if calibration.poly is not None else ANALYTIC_BINS
+        self.mag_step = 0.5 * math.pi / (self.bins - 1)
+        self.dir_step = 2.0 * math.pi / (self.bins - 1)
+        self.flat_bin = int(math.floor(math.pi / self.dir_step))  # zero slope: magnitude 0, direction 0
+        self._spread_sigmas = tuple(max(r * self.width / GEL_SPREAD_STEP, 0.5) for r in GEL_SPREAD_SIGMAS_REL)
+        self.slope_lut = self._slope_lut()
+        self.tile_offset, self.tile_centres = self._tiles()
+        self._tables: dict[tuple[float, float, float], np.ndarray] = {}
 
+    # ---- tables --------------------------------------------------------------------------------------
+    def bin_of_slope(self, d_row: np.ndarray, d_col: np.ndarray) -> np.ndarray:
+        """The calibration bin (magnitude × bins + direction) of each slope; the flat bin below FLAT_SLOPE."""
+        magnitude = np.hypot(d_col, d_row)
+        angle = np.arctan2(d_row, d_col)  # (-π, π]
+        mag_idx = np.minimum(np.arctan(magnitude) / self.mag_step, self.bins - 1).astype(np.int32)
+        dir_idx = np.minimum((angle + math.pi) / self.dir_step, self.bins - 1).astype(np.int32)
+        return np.where(magnitude > FLAT_SLOPE, mag_idx * self.bins + dir_idx, self.flat_bin).astype(np.int32)
+
+    def _slope_lut(self) -> np.ndarray:
+        n, g = SLOPE_LUT_SIZE, SLOPE_LUT_RANGE
+        centres = (np.arange(n, dtype=np.float64) + 0.5) * (2 * g / n) - g
+        d_row, d_col = np.meshgrid(centres, centres, indexing="ij")  # lut[row = d_row cell, col = d_col cell]
+        return self.bin_of_slope(d_row, d_col)
+
+    def _tiles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pixel offset of its tile in the colour table, and the tiles' centres (full-res x, y)."""
+        nx, ny = math.ceil(FULL_WIDTH / TILE_PX), math.ceil(FULL_HEIGHT / TILE_PX)
+        if self.calibration.poly is None:  # the Lambertian model does not vary across the image: one tile
+            return np.zeros((self.height, self.width), np.int32), np.zeros((1, 2))
+        sx, sy = FULL_WIDTH / self.width, FULL_HEIGHT / self.height
+        tx = np.minimum(((np.arange(self.width) + 0.5) * sx - 0.5) // TILE_PX, nx - 1).astype(np.int32)
+        ty = np.minimum(((np.arange(self.height) + 0.5) * sy - 0.5) // TILE_PX, ny - 1).astype(np.int32)
+        offset = (ty[:, None] * nx + tx[None, :]) * (self.bins * self.bins)
+        cy, cx = np.meshgrid((np.arange(ny) + 0.5) * TILE_PX - 0.5, (np.arange(nx) + 0.5) * TILE_PX - 0.5,
+                             indexing="ij")
+        return offset.astype(np.int32), np.stack([cx.ravel(), cy.ravel()], axis=1)
+
+    def bin_change(self) -> np.ndarray:
+        """(tiles, bins², 3) float32: each bin's intensity change at each tile's centre."""
+        b = np.arange(self.bins * self.bins)
+        if self.calibration.poly is None:
+            slope = np.tan(np.minimum((b // self.bins + 0.5) * self.mag_step, 1.55))
+            angle = (b % self.bins + 0.5) * self.dir_step - math.pi
+            change = lambertian_change(slope * np.sin(angle), slope * np.cos(angle))
+            change[self.flat_bin] = 0.0
+            return change[None]
+        x, y = self.tile_centres[:, 0], self.tile_centres[:, 1]
+        features = np.stack([x * x, y * y, x * y, x, y, np.ones_like(x)], axis=1)  # (tiles, 6)
+        poly = self.calibration.poly.astype(np.float64)
+        delta = poly - poly[self.flat_bin]  # change relative to the flat gel
+        return np.einsum("tk,bkc->tbc", features, delta).astype(np.float32)
+
+    def colour_table(self, gain_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> np.ndarray:
+        """(tiles × bins²,) int32: gain × change per (tile, bin), rounded to levels, packed as RGBA int8."""
+        key = tuple(float(g) for g in gain_rgb)
+        if key not in self._tables:
+            change = self.bin_change() * np.asarray(key, np.float32)
+            packed = np.zeros((*change.shape[:2], 4), np.int8)
+            packed[..., :3] = np.clip(np.rint(change), -128, 127)
+            self._tables[key] = packed.reshape(-1, 4).view(np.int32).ravel()
+        return self._tables[key]
+
+    # ---- per frame ---------------------------------------------------------------------------------
     def gel_surface(self, indentation_mm: np.ndarray) -> np.ndarray:
         """The elastomer's displacement: the contact indentation plus its smooth relaxation around it."""
         h, w = indentation_mm.shape
-        s = 3  # blur at a third of the resolution: the relaxation is smooth, so this costs nothing visible
+        s = GEL_SPREAD_STEP  # blur at a quarter of the resolution: the relaxation is smooth
         small = cv2.resize(indentation_mm, (max(w // s, 1), max(h // s, 1)), interpolation=cv2.INTER_AREA)
         relaxed = None
         for sigma, keep in zip(self._spread_sigmas, GEL_SPREAD_KEEP, strict=True):
             small = cv2.GaussianBlur(small, (0, 0), sigma)
             relaxed = keep * small if relaxed is None else np.maximum(relaxed, keep * small)
-        surface = np.maximum(indentation_mm, cv2.resize(relaxed, (w, h), interpolation=cv2.INTER_LINEAR))
-        return surface
+        return np.maximum(indentation_mm, cv2.resize(relaxed, (w, h), interpolation=cv2.INTER_LINEAR))
 
     def slopes(self, surface_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Surface slope (dimensionless) along image rows and columns, central differences."""
@@ -127,30 +196,66 @@ class OpticalModel:
         d_row = cv2.Sobel(surface_mm, cv2.CV_32F, 0, 1, ksize=3, scale=k)
         return d_row, d_col
 
+    def active_rows(self, surface_mm: np.ndarray) -> tuple[int, int]:
+        """Rows [r0, r1) where the gel is displaced; elsewhere the frame is the background."""
+        rows = np.flatnonzero(surface_mm.max(axis=1) > 1e-4)
+        if rows.size == 0:
+            return 0, 0
+        return max(int(rows[0]) - 2, 0), min(int(rows[-1]) + 3, surface_mm.shape[0])
+
+    def packed_change(self, surface_mm: np.ndarray, rows: tuple[int, int], table: np.ndarray) -> np.ndarray:
+        """(r1 - r0, w, 4) int8 RGBA intensity change of the rows, from the two look-ups.
+
+        The result lives in a scratch buffer that the next call overwrites (frames are made one at a time).
+        """
+        r0, r1 = rows
+        n = r1 - r0
+        lo, hi = max(r0 - 1, 0), min(r1 + 1, surface_mm.shape[0])  # one row more each side for the filter
+        scratch = self._scratch()
+        step = 2.0 * SLOPE_LUT_RANGE / SLOPE_LUT_SIZE
+        k = 1.0 / (8.0 * self.mm_per_px * step)  # Sobel → slope → table coordinate, in one filter
+        centre = SLOPE_LUT_RANGE / step - 0.5
+        band = surface_mm[lo:hi]
+        map_col, map_row = scratch["map_col"][:hi - lo], scratch["map_row"][:hi - lo]
+        cv2.Sobel(band, cv2.CV_32F, 1, 0, dst=map_col, ksize=3, scale=k, delta=centre)
+        cv2.Sobel(band, cv2.CV_32F, 0, 1, dst=map_row, ksize=3, scale=k, delta=centre)
+        top = r0 - lo
+        bins = scratch["bins"][:n]
+        cv2.remap(self.slope_lut, map_col[top:top + n], map_row[top:top + n], cv2.INTER_NEAREST, dst=bins,
+                  borderMode=cv2.BORDER_REPLICATE)
+        np.add(bins, self.tile_offset[r0:r1], out=bins)
+        packed = scratch["packed"][:n]
+        np.take(table, bins, out=packed)
+        return packed.view(np.int8).reshape(n, self.width, 4)
+
+    def _scratch(self) -> dict[str, np.ndarray]:
+        if not hasattr(self, "_buffers"):
+            shape = (self.height, self.width)
+            self._buffers = {"map_col": np.empty(shape, np.float32), "map_row": np.empty(shape, np.float32),
+                             "bins": np.empty(shape, np.int32), "packed": np.empty(shape, np.int32),
+                             "change": np.empty((*shape, 3), np.int8), "lit": np.empty((*shape, 3), np.float32)}
+        return self._buffers
+
     def intensity_change(self, indentation_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(h, w, 3) float32 intensity change (0..255 units) that the indentation causes, and the gel surface."""
         surface = self.gel_surface(indentation_mm.astype(np.float32, copy=False))
+        out = np.zeros((self.height, self.width, 3), np.float32)
+        rows = self.active_rows(surface)
+        if rows[1] > rows[0]:
+            out[rows[0]:rows[1]] = self.packed_change(surface, rows, self.colour_table())[..., :3]
+        return out, surface
+
+    def intensity_change_exact(self, indentation_mm: np.ndarray) -> np.ndarray:
+        """The same change from the per-pixel polynomial (slow; for checking the tables)."""
+        surface = self.gel_surface(indentation_mm.astype(np.float32, copy=False))
         d_row, d_col = self.slopes(surface)
         if self.calibration.poly is None:
-            return self._lambertian(d_row, d_col), surface
-        magnitude, direction = cv2.cartToPolar(d_col, d_row)  # direction in [0, 2π)
-        flat_mag = magnitude.ravel()
-        active = np.flatnonzero(flat_mag > 2e-3)
-        out = np.zeros((self.height * self.width, 3), np.float32)
-        if active.size:
-            bins = self.calibration.bins
-            mag_idx = np.minimum(np.arctan(flat_mag[active]) * (1.0 / self.mag_step), bins - 1).astype(np.int32)
-            angle = direction.ravel()[active]
-            angle = np.where(angle > math.pi, angle - 2 * math.pi, angle)  # (-π, π]
-            dir_idx = np.minimum((angle + math.pi) * (1.0 / self.dir_step), bins - 1).astype(np.int32)
-            coeffs = self.calibration.poly[mag_idx * bins + dir_idx]  # (n, 6, 3)
-            feats = self.features[active]
-            value = np.einsum("nkc,nk->nc", coeffs, feats)
-            out[active] = value - self.flat_rgb[active]
-        return out.reshape(self.height, self.width, 3), surface
-
-    def _lambertian(self, d_row: np.ndarray, d_col: np.ndarray) -> np.ndarray:
-        norm = 1.0 / np.sqrt(1.0 + d_row**2 + d_col**2)
-        normals = np.stack([-d_col * norm, -d_row * norm, norm], axis=-1)
-        flat = _LIGHTS[:, 2]
-        return (_LAMBERT_GAIN * (normals @ _LIGHTS.T - flat)).astype(np.float32)
+            return np.where((np.hypot(d_row, d_col) > FLAT_SLOPE)[..., None], lambertian_change(d_row, d_col), 0.0)
+        b = self.bin_of_slope(d_row, d_col).ravel()
+        yy, xx = np.mgrid[0:self.height, 0:self.width].astype(np.float64)
+        x = (xx.ravel() + 0.5) * FULL_WIDTH / self.width - 0.5
+        y = (yy.ravel() + 0.5) * FULL_HEIGHT / self.height - 0.5
+        features = np.stack([x * x, y * y, x * y, x, y, np.ones_like(x)], axis=1)
+        poly = self.calibration.poly.astype(np.float64)
+        value = np.einsum("nk,nkc->nc", features, poly[b] - poly[self.flat_bin])
+        return value.reshape(self.height, self.width, 3).astype(np.float32)

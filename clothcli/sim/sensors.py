@@ -17,8 +17,7 @@ import numpy as np
 from clothcli.sim.gelsight import FULL_WIDTH, OpticalModel
 
 SENSOR_STREAM = 0x5E5
-NOISE_BANK = 4
-NOISE_MARGIN = 16
+NOISE_SHIFTS = 1 << 18  # distinct noise frames per sensor (the chance of a repeat in an iteration is ~1e-3)
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,12 @@ def choose_sensor(session_seed: int, n_sensors: int) -> int:
 
 
 class SimSensor:
-    """One elastomer at one render resolution: renders indentation fields into uint8 RGB frames."""
+    """One elastomer at one render resolution: renders indentation fields into uint8 RGB frames.
+
+    Everything that does not change with the press is made once here: the marked background (the blank
+    frame without noise), this sensor's colour table (its LED gains baked in) and a pool of sensor noise.
+    A frame then costs the look-ups in the rows the press touches, the markers there, and one saturating add.
+    """
 
     def __init__(self, spec: SensorSpec, optics: OpticalModel):
         self.spec, self.optics = spec, optics
@@ -72,17 +76,19 @@ class SimSensor:
             field = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
             background = background * (1.0 + 0.05 * field) * np.array(spec.gain_rgb, np.float32)
         self.background = background.astype(np.float32)
-        self.gain = np.array(spec.gain_rgb, np.float32)
+        self.table = optics.colour_table(spec.gain_rgb)
         self.markers = self._layout(h, w)
         r = spec.marker_radius_px * self.scale
         k = int(math.ceil(2.5 * r))
         yy, xx = np.mgrid[-k:k + 1, -k:k + 1].astype(np.float32)
-        self.sprite = (spec.marker_darkness / (1.0 + np.exp((np.hypot(yy, xx) - r) * 2.0 / max(self.scale, 0.3))))
-        self.sprite = (1.0 - self.sprite)[..., None].astype(np.float32)
+        dark = spec.marker_darkness / (1.0 + np.exp((np.hypot(yy, xx) - r) * 2.0 / max(self.scale, 0.3)))
+        self.sprite = (1.0 - dark).astype(np.float32)
         self.k = k
+        self.sprite3 = np.repeat(self.sprite[..., None], 3, axis=2)
+        self.blank_rgb = self.background.copy()
+        self._stamp_markers(self.blank_rgb, self.markers, 0)
         noise_rng = np.random.default_rng([SENSOR_STREAM, 9, spec.index])
-        self.noise_bank = (noise_rng.standard_normal((NOISE_BANK, h + NOISE_MARGIN, w + NOISE_MARGIN, 3),
-                                                     dtype=np.float32) * spec.noise_sigma)
+        self.noise_pool = noise_rng.standard_normal(h * w * 3 + 3 * NOISE_SHIFTS, dtype=np.float32) * spec.noise_sigma
 
     def _layout(self, h: int, w: int) -> np.ndarray:
         """(n, 2) marker centres (row, col) in render pixels."""
@@ -115,30 +121,46 @@ class SimSensor:
         shift = np.stack([drag * shear_dir[0] + bulge_px * slope_r, drag * shear_dir[1] + bulge_px * slope_c], -1)
         return self.markers + shift
 
-    def compose(self, change: np.ndarray | None, markers: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """background + gain × change, markers, noise → uint8 RGB."""
-        img = self.background.copy() if change is None else self.background + change * self.gain
-        h, w = img.shape[:2]
-        k = self.k
+    def _stamp_markers(self, image: np.ndarray, markers: np.ndarray, r0: int) -> None:
+        """Darken `image` (rows r0… of the frame, (n, w, 3) float32) in place by the printed dots at `markers`."""
+        n, w = image.shape[:2]
+        k, size = self.k, self.sprite.shape[0]
         for r, c in np.rint(markers).astype(int):
-            r0, r1, c0, c1 = r - k, r + k + 1, c - k, c + k + 1
-            if r1 <= 0 or c1 <= 0 or r0 >= h or c0 >= w:
+            top, left = r - k - r0, c - k
+            if top + size <= 0 or left + size <= 0 or top >= n or left >= w:
                 continue
-            sr0, sc0 = max(0, -r0), max(0, -c0)
-            sr1, sc1 = self.sprite.shape[0] - max(0, r1 - h), self.sprite.shape[1] - max(0, c1 - w)
-            img[max(r0, 0):min(r1, h), max(c0, 0):min(c1, w)] *= self.sprite[sr0:sr1, sc0:sc1]
-        bank = int(rng.integers(NOISE_BANK))
-        oy, ox = (int(v) for v in rng.integers(NOISE_MARGIN, size=2))
-        img += self.noise_bank[bank, oy:oy + h, ox:ox + w]
-        np.clip(img, 0, 255, out=img)
-        return img.astype(np.uint8)
+            sr0, sc0 = max(0, -top), max(0, -left)
+            sr1, sc1 = size - max(0, top + size - n), size - max(0, left + size - w)
+            image[top + sr0:top + sr1, left + sc0:left + sc1] *= self.sprite3[sr0:sr1, sc0:sc1]
+
+    def _noise(self, rng: np.random.Generator) -> np.ndarray:
+        """A frame of sensor noise: a seeded shift into the pool (NOISE_SHIFTS of them, so frames do not repeat)."""
+        h, w = self.optics.height, self.optics.width
+        offset = 3 * int(rng.integers(NOISE_SHIFTS))
+        return self.noise_pool[offset:offset + h * w * 3].reshape(h, w, 3)
 
     def blank(self, rng: np.random.Generator) -> np.ndarray:
-        return self.compose(None, self.markers, rng)
+        return cv2.add(self.blank_rgb, self._noise(rng), dtype=cv2.CV_8U)
 
     def render(self, indentation_mm: np.ndarray, shear_dir: tuple[float, float], shear_mm: float,
                rng: np.random.Generator) -> np.ndarray:
+        """background + gain × optical change, darkened by the (moved) markers, plus noise → uint8 RGB."""
         if not indentation_mm.any():
             return self.blank(rng)
-        change, surface = self.optics.intensity_change(indentation_mm)
-        return self.compose(change, self.marker_positions(surface, shear_dir, shear_mm), rng)
+        optics = self.optics
+        surface = optics.gel_surface(indentation_mm.astype(np.float32, copy=False))
+        r0, r1 = optics.active_rows(surface)
+        noise = self._noise(rng)
+        frame = np.empty((optics.height, optics.width, 3), np.uint8)
+        cv2.add(self.blank_rgb[:r0], noise[:r0], dst=frame[:r0], dtype=cv2.CV_8U)
+        cv2.add(self.blank_rgb[r1:], noise[r1:], dst=frame[r1:], dtype=cv2.CV_8U)
+        if r1 > r0:
+            scratch = optics._scratch()
+            packed = optics.packed_change(surface, (r0, r1), self.table)
+            change = scratch["change"][:r1 - r0]
+            cv2.cvtColor(packed.view(np.uint8), cv2.COLOR_RGBA2RGB, dst=change.view(np.uint8))
+            lit = scratch["lit"][:r1 - r0]
+            cv2.add(self.background[r0:r1], change, dst=lit, dtype=cv2.CV_32F)
+            self._stamp_markers(lit, self.marker_positions(surface, shear_dir, shear_mm), r0)
+            cv2.add(lit, noise[r0:r1], dst=frame[r0:r1], dtype=cv2.CV_8U)
+        return frame
