@@ -34,6 +34,7 @@ devices:
   depth:
     driver: sim
     width: 512                # Kinect 2 depth resolution
+    rgb: false                # true: also a shaded colour image registered to the depth (DepthFrame.rgb)
     height: 424
     K:                        # intrinsics, pixels (Kinect 2 depth: about 70 x 60 degrees field of view)
       - [365.0, 0.0, 256.0]

@@ -76,12 +76,21 @@ def test_unreachable_threshold_runs_every_trial_and_stores_each(store, capsys):
 
 
 def test_low_threshold_stops_at_the_first_trial_with_contact(store, capsys):
-    doc = _explore_json(store, capsys, "--garment", "3", "--threshold", "0.01", "--max-trials", "4", "--seed", "6")
-    log = doc["trial_log"]
-    assert log[-1]["contact"] and log[-1]["confident"]
-    assert not any(t["contact"] for t in log[:-1])  # a trial without contact is never confident
-    assert doc["method"] == "confident" and doc["decided_by_trial"] == doc["trials"] == len(log)
-    assert len(_records(store, doc["session_id"])) == len(log)
+    """With a threshold any prediction reaches, the first trial with contact decides; misses before it are
+    re-tried. Three seeds, so that at least one exploration has a miss or a hit to stop at."""
+    stopped_early = 0
+    for seed in ("6", "7", "8"):
+        doc = _explore_json(store, capsys, "--garment", "3", "--threshold", "0.01", "--max-trials", "6",
+                            "--seed", seed)
+        log = doc["trial_log"]
+        assert not any(t["contact"] or t["confident"] for t in log[:-1])  # a trial without contact is never confident
+        assert len(_records(store, doc["session_id"])) == len(log) == doc["trials"]
+        if log[-1]["contact"]:
+            assert log[-1]["confident"] and doc["method"] == "confident" and doc["decided_by_trial"] == len(log)
+            stopped_early += len(log) < 6
+        else:
+            assert len(log) == 6 and doc["method"] in ("fallback", "none")
+    assert stopped_early >= 1
 
 
 def test_fuse_answers_with_the_product_of_the_contact_trials(store, capsys):
@@ -94,7 +103,7 @@ def test_fuse_answers_with_the_product_of_the_contact_trials(store, capsys):
 def test_rich_tables_name_the_deciding_trial(store, capsys):
     assert run(_explore(store, "--garment", "2", "--threshold", "0.01", "--max-trials", "3", "--seed", "3")) == 0
     out = capsys.readouterr().out
-    assert "Washing method" in out and "decided by trial" in out
+    assert "Washing method" in out and "decided by" in out and "Depth score" in out
 
 
 def test_the_gripped_candidate_is_the_depth_networks_best(store, capsys):

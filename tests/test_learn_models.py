@@ -79,7 +79,7 @@ def test_image_model_initialises_video_model_trunk():
     video = build_model("video", "compact", _heads())
     loaded = load_pretrained(video, image.state_dict())
     assert "features.0.weight" in loaded and "classifier.0.weight" in loaded
-    assert not any(k.startswith("lstm") for k in loaded)
+    assert not any(k.startswith(("lstm", "heads")) for k in loaded)
     assert torch.equal(video.state_dict()["features.0.weight"], image.state_dict()["features.0.weight"])
 
 

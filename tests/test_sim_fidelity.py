@@ -42,3 +42,16 @@ def test_blank_frame_matches_f0_statistics():
     assert np.abs(blank[unmarked].std(0) - f0[unmarked].std(0)).max() < 1.0
     noise = blank[unmarked] - f0[unmarked]
     assert 1.0 < noise.std() < 3.0  # sensor noise, not a copy of f0
+
+
+def test_the_lookup_tables_reproduce_the_per_pixel_polynomial():
+    """The fast renderer (slope→bin table, per-tile colour table) against the calibration's polynomial per pixel."""
+    from clothcli.sim.fidelity import ball_indentation
+
+    optics = OpticalModel(load_calibration(), 320, 240)
+    indentation = ball_indentation(optics, presses.centres_px[5], presses.radii_px[5])
+    fast, _ = optics.intensity_change(indentation)
+    exact = optics.intensity_change_exact(indentation)
+    touched = np.abs(exact).max(axis=2) > 1.0
+    assert touched.sum() > 500
+    assert np.abs(fast - exact)[touched].mean() < 1.0  # levels; the sensor noise alone is ~2

@@ -161,3 +161,48 @@ def test_frame_drops_return_late_and_disconnect_raises():
 def test_bad_fault_probability_is_a_config_error():
     with pytest.raises(RigConfigError):
         World(small_rig({"gripper_timeout": 2.0}), 1)
+
+
+def test_depth_camera_gives_a_colour_image_only_when_the_rig_asks():
+    cfg = small_rig()
+    assert World(cfg, 7, 0, 3).rgb_image() is None
+    depth = cfg.devices["depth"]
+    cfg = dataclasses.replace(cfg, devices={**cfg.devices, "depth": dataclasses.replace(
+        depth, params={**depth.params, "rgb": True})})
+    rig = build_rig(cfg, seed=3, garment_id=7)
+    with rig:
+        frame = rig.depth.read()
+    assert frame.rgb is not None and frame.rgb.shape == (424, 512, 3) and frame.rgb.dtype == np.uint8
+    world = rig.context.shared["world"]
+    cloth = frame.depth_m < np.nanmedian(frame.depth_m[:, :40]) - 0.004  # clearly above the bare table
+    table_rgb = frame.rgb[:, :40].reshape(-1, 3).mean(0)
+    assert np.abs(frame.rgb[cloth].mean(0) - table_rgb).max() > 5  # the garment's dye, not the table
+    assert frame.rgb[cloth].std() > 3  # shaded by its folds
+    assert np.array_equal(world.rgb_image(), world.rgb_image())  # seeded per iteration
+
+
+def test_hold_chance_follows_the_fold_physics():
+    from clothcli.sim.physics import hold_probability
+
+    base = dict(engagement_mm=10.0, caught_width_mm=15.0, angle_to_fold_rad=0.1, friction=0.55, bending_mm=15.0,
+                thickness_mm=0.6, pinned_mm=0.0)
+    p = hold_probability(**base)
+    assert 0.2 < p < 0.95  # neither a sure thing nor hopeless for an ordinary fold
+    assert hold_probability(**{**base, "engagement_mm": 4.0}) < p  # little cloth above the fingertips
+    assert hold_probability(**{**base, "caught_width_mm": 40.0}) < p  # broad low fold buckles out
+    assert hold_probability(**{**base, "angle_to_fold_rad": 1.2}) < p  # closing along the fold pushes it aside
+    assert hold_probability(**{**base, "friction": 0.25}) < p  # satin on the gel
+    assert hold_probability(**{**base, "bending_mm": 35.0}) < p  # stiff cloth springs out
+    assert hold_probability(**{**base, "pinned_mm": 4.0}) < 0.5 * p  # a finger landed on the flank
+
+
+def test_analytic_optics_stand_in_when_the_calibration_is_absent():
+    from clothcli.sim.gelsight import OpticalModel, analytic_calibration
+
+    optics = OpticalModel(analytic_calibration(), 160, 120)
+    yy, xx = np.mgrid[0:120, 0:160]
+    r2 = (yy - 60) ** 2 + (xx - 80) ** 2
+    press = np.where(r2 < 400, 0.5 * (1 - r2 / 400), 0.0).astype(np.float32)
+    fast, _ = optics.intensity_change(press)
+    exact = optics.intensity_change_exact(press)
+    assert np.abs(exact).max() > 20 and np.abs(fast - exact).mean() < 0.5

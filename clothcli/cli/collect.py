@@ -195,15 +195,18 @@ def dataset_command(
     with progress:
         task = progress.add_task("dataset", total=planned, rate="-", garments=f"0/{len(job_list)}")
 
-        def on_iteration(gid: int, contact: bool) -> None:
-            tally["done"] += 1
-            tally["contact"] += int(contact)
-            progress.update(task, advance=1, rate=f"{tally['contact'] / tally['done']:.1%}")
+        def count(iterations: int, contacts: int) -> None:
+            tally["done"] += iterations
+            tally["contact"] += contacts
+            progress.update(task, advance=iterations, rate=f"{tally['contact'] / max(tally['done'], 1):.1%}")
+
+        def on_iteration(gid: int, iterations: int, contacts: int) -> None:
+            count(iterations, contacts)
 
         def on_garment(outcome: Any) -> None:
             tally["garments"] += 1
-            if outcome.status == "skipped":
-                progress.update(task, advance=outcome.done)
+            if outcome.status == "skipped":  # complete before this run: its iterations count as done
+                count(outcome.done, outcome.contact)
             progress.update(task, garments=f"{tally['garments']}/{len(job_list)}")
 
         try:

@@ -38,9 +38,10 @@ def exploration_tables(doc: dict[str, Any]) -> tuple[Table, Table]:
     return trials, final
 
 
-def _progress() -> Progress:
+def _progress(quiet: bool) -> Progress:
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[note]}"), TimeElapsedColumn(), TimeRemainingColumn(), console=console)
+                    TextColumn("{task.fields[note]}"), TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                    disable=quiet)
 
 
 def register(app: typer.Typer) -> None:
@@ -106,7 +107,7 @@ def _explore_one(catalog, models, settings, garment_id: int, seed: int | None, a
     from clothcli.explore.loop import exploration_dict, explore_garment
 
     stop = StopRequest()
-    progress = _progress()
+    progress = _progress(as_json)
     task = progress.add_task(f"garment {garment_id}", total=settings.max_trials, note="")
 
     def on_event(kind: str, payload: dict[str, Any]) -> None:
@@ -116,7 +117,6 @@ def _explore_one(catalog, models, settings, garment_id: int, seed: int | None, a
                                                   f"{_fmt(t.confidence)}")
 
     with ctrl_c_finishes_iteration(stop), progress:
-        progress.disable = as_json
         ex = explore_garment(catalog, garment_id, models, settings, seed, stop, on_event)
         progress.update(task, total=len(ex.trials))
     doc = exploration_dict(ex, schema)
@@ -144,7 +144,7 @@ def _evaluate(catalog, models, settings, garments: str, repeats: int, seed: int,
 
     ids = resolve_garments(catalog, garments, models.tactile.path, schema)
     stop = StopRequest()
-    progress = _progress()
+    progress = _progress(as_json)
     task = progress.add_task("explorations", total=len(ids) * repeats, note="")
 
     def on_event(kind: str, payload: dict[str, Any]) -> None:
@@ -156,8 +156,7 @@ def _evaluate(catalog, models, settings, garments: str, repeats: int, seed: int,
 
     try:
         with ctrl_c_finishes_iteration(stop), progress:
-            progress.disable = as_json
-            result = run_evaluation(catalog, models, ids, repeats, seed, settings, schema, compare, stop, on_event)
+                result = run_evaluation(catalog, models, ids, repeats, seed, settings, schema, compare, stop, on_event)
     except EvaluationInterrupted as exc:
         raise InterruptedSession(str(exc)) from None
     if as_json:

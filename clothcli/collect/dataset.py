@@ -91,7 +91,8 @@ def _outcome_from_rows(catalog: Catalog, garment_id: int, session_id: str, statu
 
 
 def collect_garment(job: GarmentJob, events: Any = None, stop_event: Any = None) -> GarmentOutcome:
-    """Start, resume or skip one garment's session. `events` (a queue) gets (garment id, contact) per iteration."""
+    """Start, resume or skip one garment's session. `events` (a queue) gets (garment id, contact or None,
+    iterations, contacts): once at the start for what a resumed session had done, then per iteration."""
     if stop_event is not None and stop_event.is_set():
         return GarmentOutcome(job.garment_id, "", "not started", 0, 0, 0, 0)
     catalog = Catalog.open(job.root)
@@ -108,8 +109,13 @@ def collect_garment(job: GarmentJob, events: Any = None, stop_event: Any = None)
                             extra={"dataset_seed": int(job.dataset_seed)})
 
         def on_event(kind: str, payload: dict[str, Any]) -> None:
-            if kind == "iteration" and events is not None:
-                events.put((job.garment_id, bool(payload["record"].contact)))
+            if events is None:
+                return
+            if kind == "start":  # a resumed session: what it had done counts as progress too
+                events.put((job.garment_id, None, int(payload["counts"].done), int(payload["counts"].contact)))
+            elif kind == "iteration":
+                contact = bool(payload["record"].contact)
+                events.put((job.garment_id, contact, 1, int(contact)))
 
         result = collect(catalog, plan, resume=existing is not None, stop=StopRequest(stop_event),
                          on_event=on_event, garment_seed=job.dataset_seed)
@@ -124,9 +130,10 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish their iteration
 
 
-def run_dataset(jobs: list[GarmentJob], n_workers: int, on_iteration: Callable[[int, bool], None] | None = None,
+def run_dataset(jobs: list[GarmentJob], n_workers: int, on_iteration: Callable[[int, int, int], None] | None = None,
                 on_garment: Callable[[GarmentOutcome], None] | None = None) -> list[GarmentOutcome]:
-    """Run the garments' sessions on `n_workers` processes. Ctrl-C: every worker finishes its iteration in
+    """Run the garments' sessions on `n_workers` processes; `on_iteration(garment, iterations, contacts)`
+    reports progress. Ctrl-C: every worker finishes its iteration in
     flight, the sessions are marked interrupted, and KeyboardInterrupt is raised here afterwards."""
     ctx = multiprocessing.get_context("spawn")
     outcomes: list[GarmentOutcome] = []
@@ -139,11 +146,11 @@ def run_dataset(jobs: list[GarmentJob], n_workers: int, on_iteration: Callable[[
             def drain() -> None:
                 while True:
                     try:
-                        gid, contact = events.get_nowait()
+                        gid, _, iterations, contacts = events.get_nowait()
                     except queue_module.Empty:
                         return
-                    if on_iteration:
-                        on_iteration(gid, contact)
+                    if on_iteration and iterations:
+                        on_iteration(gid, iterations, contacts)
 
             while pending:
                 try:

@@ -149,7 +149,7 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
     progress.stage = "gripper closure start"
     t0 = rig.gripper.read().time_s
     rig.gripper.start_grasp(proc.close_speed_mm_s, proc.grip_force_threshold_n)
-    touching = False
+    touching = moved = False
     last_time_s = None
     while True:
         progress.stage = "GelSight frame during closure"
@@ -171,7 +171,9 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
         if reading.blocked:
             progress.blocked = True
             break
-        closed = not reading.moving and progress.closure_frames >= 2  # the fingers met: nothing held
+        moved = moved or reading.moving
+        # stopped without holding: the fingers met (or never started: a real gripper may report the start late)
+        closed = not reading.moving and (moved or progress.closure_frames >= fps)
         if closed or len(progress.frames) >= proc.max_frames or progress.closure_frames >= closure_cap:
             if not closed:
                 progress.stage = "gripper stop after the frame limit"

@@ -78,33 +78,45 @@ def garment_strata(catalog: Catalog, schema: Schema) -> dict[int, str]:
 
 
 class _FileCache:
-    """A few open HDF5 files per process; reset when a forked worker inherits the parent's object."""
+    """A few open HDF5 files per process (with their background frame, read once); reset when a forked
+    worker inherits the parent's object."""
 
     def __init__(self, root: Path):
         self.root = Path(root)
         self._pid = -1
-        self._files: OrderedDict[str, object] = OrderedDict()
+        self._files: OrderedDict[str, list] = OrderedDict()
 
-    def get(self, rel_path: str):
+    def _entry(self, rel_path: str) -> list:
         if self._pid != os.getpid():
             self._files = OrderedDict()
             self._pid = os.getpid()
-        h5 = self._files.pop(rel_path, None)
-        if h5 is None:
-            h5 = open_iteration(self.root / rel_path)
+        entry = self._files.pop(rel_path, None)
+        if entry is None:
+            entry = [open_iteration(self.root / rel_path), None]
             while len(self._files) >= _OPEN_FILES_PER_WORKER:
-                self._files.popitem(last=False)[1].close()
-        self._files[rel_path] = h5
-        return h5
+                self._files.popitem(last=False)[1][0].close()
+        self._files[rel_path] = entry
+        return entry
+
+    def get(self, rel_path: str):
+        return self._entry(rel_path)[0]
+
+    def background(self, rel_path: str) -> np.ndarray:
+        entry = self._entry(rel_path)
+        if entry[1] is None:
+            entry[1] = entry[0]["gelsight/background"][()]
+        return entry[1]
 
     def __getstate__(self) -> dict:
         return {"root": self.root, "_pid": -1, "_files": OrderedDict()}
 
 
 def read_frames(h5, indices: np.ndarray) -> np.ndarray:
-    """Frames at `indices` (any order, repeats allowed) reading each chunk once."""
+    """Frames at `indices` (any order, repeats allowed), each chunk read once. One read per frame:
+    h5py's fancy (list) indexing is ~50x slower than single-frame reads on one-frame chunks."""
     unique, inverse = np.unique(np.asarray(indices), return_inverse=True)
-    return h5["gelsight/frames"][unique.tolist()][inverse]
+    frames = h5["gelsight/frames"]
+    return np.stack([frames[int(i)] for i in unique])[inverse]
 
 
 class _ContactScan(Dataset):
@@ -189,7 +201,7 @@ class TactileDataset(Dataset):
         try:
             h5 = self.files.get(sample.path)
             index, n = self.max_contact[i]
-            background = h5["gelsight/background"][()]
+            background = self.files.background(sample.path)
             if self.mode == "video":
                 idx = jittered_sequence_indices(index, n, rng) if self.train else sequence_indices(index, n)
                 x = tactile_sequence(read_frames(h5, idx), background, self.input_hw)

@@ -23,6 +23,7 @@ from clothcli.errors import ModelError
 from clothcli.learn.options import DEFAULT_ARCH, NETWORKS, PAPER_ARCH  # noqa: F401 - re-exported
 
 DEPTH_HEAD = "grip_success"
+TRUNK_PREFIXES = ("features.", "classifier.")
 
 
 @dataclass(frozen=True)
@@ -150,10 +151,10 @@ def build_model(network: str, arch: str, heads: dict[str, int], dropout: float =
 
 
 def load_pretrained(model: nn.Module, state: dict[str, torch.Tensor]) -> list[str]:
-    """Copy every tensor whose name and shape match (an ImageNet VGG's features/fc6/fc7, or another
-    clothcli model's trunk, as the paper initialises the video net from the image net); return the keys.
-
-    torchvision's fc8 (`classifier.6`, 1000 ImageNet classes) has no counterpart and is skipped.
+    """Copy every trunk tensor (`features.*`, `classifier.*`) whose name and shape match: an ImageNet
+    VGG's convs, fc6 and fc7, or another clothcli model's trunk, as the paper initialises the video net
+    from the image net. Returns the keys copied. Heads and the LSTM always start fresh; torchvision's
+    fc8 (`classifier.6`, 1000 ImageNet classes) has no counterpart and is skipped.
     """
     if isinstance(state, dict) and "model_state" in state:
         state = state["model_state"]
@@ -161,7 +162,8 @@ def load_pretrained(model: nn.Module, state: dict[str, torch.Tensor]) -> list[st
         raise ModelError("pretrained weights: expected a state dict (name → tensor)")
     own = model.state_dict()
     matched = {k: v for k, v in state.items()
-               if k in own and isinstance(v, torch.Tensor) and tuple(v.shape) == tuple(own[k].shape)}
+               if k.startswith(TRUNK_PREFIXES) and k in own and isinstance(v, torch.Tensor)
+               and tuple(v.shape) == tuple(own[k].shape)}
     if not matched:
         sample = ", ".join(list(state)[:3])
         raise ModelError(f"pretrained weights: no parameter matches this model by name and shape (file has {sample}…)")

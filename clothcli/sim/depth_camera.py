@@ -58,3 +58,32 @@ class DepthRenderer:
         missing |= rng.random(depth.shape, dtype=np.float32) < RANDOM_DROP_PROBABILITY
         noisy[missing] = np.nan
         return noisy.astype(np.float32)
+
+
+TABLE_RGB = (118.0, 104.0, 88.0)  # a wooden table top
+LIGHT_DIR = np.array([0.25, -0.35, 0.9]) / np.linalg.norm([0.25, -0.35, 0.9])  # room light, mostly overhead
+RGB_NOISE = 2.0
+
+
+def garment_colour(seed: int, garment_id: int) -> tuple[float, float, float]:
+    """A dye drawn per garment (independent of every label: colour is not one of the properties)."""
+    rng = np.random.default_rng([seed, 0xC01, garment_id])
+    hue, sat, val = rng.uniform(0, 180), rng.uniform(40, 200), rng.uniform(70, 230)
+    hsv = np.array([[[hue, sat, val]]], np.float32)
+    return tuple(float(c) for c in cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2RGB)[0, 0])
+
+
+def render_rgb(renderer: DepthRenderer, scene: Scene, albedo_rgb: tuple[float, float, float],
+               rng: np.random.Generator) -> np.ndarray:
+    """A shaded colour view registered to the depth image: albedo × (ambient + Lambert) from the cloth's normals."""
+    t = renderer.ideal_depth(scene).astype(np.float64)
+    px = ((renderer.centre[0] + t * renderer.rays[..., 0] - scene.x0_m) / scene.cell_m).astype(np.float32)
+    py = ((renderer.centre[1] + t * renderer.rays[..., 1] - scene.y0_m) / scene.cell_m).astype(np.float32)
+    d_y, d_x = np.gradient(scene.height_m.astype(np.float32), scene.cell_m)
+    shade = (LIGHT_DIR[2] - LIGHT_DIR[0] * d_x - LIGHT_DIR[1] * d_y) / np.sqrt(1.0 + d_x**2 + d_y**2)
+    shade_px = cv2.remap(shade.astype(np.float32), px, py, cv2.INTER_LINEAR, borderValue=float(LIGHT_DIR[2]))
+    cloth = cv2.remap(scene.mask.astype(np.float32), px, py, cv2.INTER_LINEAR, borderValue=0.0)[..., None]
+    albedo = cloth * np.asarray(albedo_rgb, np.float32) + (1.0 - cloth) * np.asarray(TABLE_RGB, np.float32)
+    light = 0.35 + 0.75 * np.clip(shade_px, 0.0, 1.0)[..., None]
+    image = albedo * light + rng.standard_normal(albedo.shape, dtype=np.float32) * RGB_NOISE
+    return np.clip(image, 0, 255).astype(np.uint8)

@@ -113,11 +113,13 @@ class SimGripper(_SimDevice):
         self._need_connection()
         world = self.world
         delay = world.faults.gripper_timeout_after_s
-        if world.closure is not None and delay is not None and world.clock_s - world.closure.start_s >= delay:
-            self._timed_out = True
+        reading = world.gripper_reading()
+        if world.closure is not None and delay is not None:
+            # it stops answering `delay` into the closure, or at its end if the fingers stop sooner (a miss)
+            self._timed_out |= world.clock_s - world.closure.start_s >= delay or not reading.moving
         if self._timed_out:
             raise DeviceTimeout("sim gripper: no answer within the timeout during the closure")
-        return world.gripper_reading()
+        return reading
 
     def release(self, width_mm: float, speed_mm_s: float) -> None:
         self.move_to(width_mm, speed_mm_s)
@@ -173,7 +175,7 @@ class SimDepth(_SimDevice):
             raise DeviceTimeout("sim depth camera: no frame within the timeout")
         depth = world.depth_image()
         world.clock_s += 1.0 / 30.0
-        return DepthFrame(depth, world.K.copy(), world.T_cam_to_world.copy(), None, world.clock_s)
+        return DepthFrame(depth, world.K.copy(), world.T_cam_to_world.copy(), world.rgb_image(), world.clock_s)
 
 
 @register("arm", "sim")

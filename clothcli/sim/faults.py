@@ -2,8 +2,8 @@
 
 `sim.faults` in the rig file gives one probability per kind; 1.0 forces the fault in every iteration
 (what the tests use), 0 switches it off. What each fault does (the devices raise at these moments):
-- gripper_timeout: a gripper read during the closure, 0.1-0.5 s after it started, raises DeviceTimeout
-  (and keeps raising) until the gripper is told to move, release, home or stop;
+- gripper_timeout: a gripper read during the closure, 0.1-0.5 s after it started (or when the fingers stop,
+  if sooner), raises DeviceTimeout (and keeps raising) until the gripper is told to move, release, home or stop;
 - gelsight_frame_drop: 1-3 frames of the closure are lost: read() returns the next frame LATE (its time_s
   jumps by the lost frame periods); nothing is raised;
 - gelsight_disconnect: from a frame 2-8 frames into the closure on, tactile read() raises

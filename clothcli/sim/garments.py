@@ -117,7 +117,23 @@ FUZZ_MM = {"not_fuzzy": (0.0005, 0.002), "a_little_fuzzy": (0.006, 0.014), "a_lo
            "very_fuzzy": (0.045, 0.08)}
 PERIOD_MM = {"plain": (0.3, 0.8), "twill": (0.5, 1.2), "rib": (1.5, 3.5), "knit": (1.4, 3.0), "pile": (0.12, 0.25),
              "fleece": (0.4, 1.0), "hairy": (0.5, 1.4), "net": (1.5, 4.0), "leather": (0.4, 1.2),
-             "satin": (0.15, 0.3), "crepe": (0.3, 0.8), "basket": (1.0, 2.2)}
+             "satin": (0.15, 0.3), "crepe": (0.3, 0.8), "basket": (1.0, 2.2)}  # for "other", whose family is drawn
+
+# How one textile's garments differ from each other (two denims are not alike): per textile the median
+# structure period (thread, wale, loop or hole spacing, mm) and its log-normal spread across garments, and
+# the range of the family's shape factor (twill steepness, rib duty, hole size...). Related textiles overlap
+# (broadcloth/polyester/cotton shirtings, suit/garbardine worsteds), as in a real wardrobe.
+WEAVE: dict[str, tuple[float, float, tuple[float, float]]] = {
+    "cotton": (0.42, 0.35, (0.3, 0.7)), "satin": (0.2, 0.25, (0.3, 0.7)), "polyester": (0.3, 0.35, (0.3, 0.7)),
+    "denim": (0.7, 0.25, (0.35, 0.75)), "garbardine": (0.36, 0.25, (0.6, 0.95)), "broadcloth": (0.24, 0.25, (0.3, 0.7)),
+    "parka": (0.45, 0.35, (0.3, 0.7)), "leather": (0.7, 0.4, (0.3, 0.7)), "crepe": (0.5, 0.35, (0.3, 0.7)),
+    "corduroy": (2.2, 0.35, (0.2, 0.8)), "velvet": (0.18, 0.25, (0.3, 0.7)), "flannel": (0.6, 0.3, (0.3, 0.7)),
+    "fleece": (0.7, 0.35, (0.3, 0.7)), "hairy": (0.9, 0.4, (0.3, 0.7)), "wool": (0.95, 0.35, (0.2, 0.7)),
+    "knit": (1.6, 0.3, (0.3, 0.7)), "net": (2.4, 0.4, (0.35, 0.8)), "suit": (0.42, 0.3, (0.45, 0.9)),
+    "woven": (1.4, 0.35, (0.3, 0.7)),
+}
+IRREGULARITY = (0.02, 0.16)  # yarn wobble, fraction of the period, log-uniform per garment
+FIBRE_LENGTH_MM = (0.3, 1.4)  # loose fibres' length, log-uniform per garment
 FRICTION = {"satin": 0.25, "leather": 0.45, "plain": 0.5, "twill": 0.55, "crepe": 0.55, "net": 0.5, "rib": 0.65,
             "knit": 0.6, "pile": 0.6, "fleece": 0.8, "hairy": 0.8, "basket": 0.6}
 
@@ -130,6 +146,8 @@ class Texture:
     amplitude_mm: float  # relief depth of the structure
     fuzz_mm: float  # amplitude of loose fibres on top
     aspect: float  # family-specific shape factor (twill slope, rib duty, hole size, ...)
+    irregularity: float  # yarn wobble, fraction of the period
+    fibre_mm: float  # length of the loose fibres
     seed: int  # fixes the garment's own irregularities
 
 
@@ -190,13 +208,20 @@ def generate_garment(seed: int, garment_id: int) -> Garment:
     compliance = float(np.clip(rng.uniform(0.45, 0.85) if soft else rng.uniform(0.1, 0.4), 0, 1))
     compliance = float(np.clip(compliance + 0.15 * stretch + (0.1 if family in ("fleece", "hairy", "pile") else 0),
                                0.05, 0.98))
+    if textile in WEAVE:
+        median_mm, spread, aspect_range = WEAVE[textile]
+        period_mm = float(median_mm * math.exp(np.clip(rng.normal(0.0, spread), -2.0, 2.0)))
+    else:
+        period_mm, aspect_range = _log_uniform(rng, PERIOD_MM[family]), (0.3, 0.7)
     texture = Texture(
         family=family,
-        period_mm=_log_uniform(rng, PERIOD_MM[family]),
+        period_mm=period_mm,
         orientation_rad=float(rng.uniform(0, math.pi)),
         amplitude_mm=_log_uniform(rng, TEXTURE_AMPLITUDE_MM[keys["smoothness"]]),
         fuzz_mm=_log_uniform(rng, FUZZ_MM[keys["fuzziness"]]),
-        aspect=float(rng.uniform(0.3, 0.7)),
+        aspect=float(rng.uniform(*aspect_range)),
+        irregularity=_log_uniform(rng, IRREGULARITY),
+        fibre_mm=_log_uniform(rng, FIBRE_LENGTH_MM),
         seed=int(rng.integers(2**31)),
     )
     friction = float(np.clip(FRICTION[family] * rng.uniform(0.85, 1.15), 0.1, 1.2))

@@ -23,6 +23,8 @@ from clothcli.sim.scene import Scene
 GEL_TRAVEL_AT_20N_MM = 0.9  # elastomer + finger give at 20 N (power 2/3, Hertz-like)
 MIN_ENGAGEMENT_MM = 1.5  # cloth less than this above the fingertips is pushed away, not caught
 SAMPLE_STEP_MM = 0.5
+HOLD_BIAS = -0.25  # sets the overall success rate; tuned so random wrinkle candidates get the paper's ~57 % contact
+MISS_SHARE_OF_FAILURES = 0.6  # a failed grasp loses the fold before touching (miss) or after (slip)
 
 
 @dataclass(frozen=True)
@@ -85,9 +87,8 @@ def decide_grip(scene: Scene, pose: Pose, open_width_mm: float, force_limit_n: f
     fold = scene.dominant_fold(x_c, y_c)
     if fold is not None:
         fold_dir, fold_h = fold.direction_rad, fold.height_m * 1e3
-        steepness = fold.height_m / (fold.half_width_m * 2.0)
     else:  # flat cloth: the ridge direction is whatever the local slope says
-        fold_dir, fold_h, steepness = pose.yaw_rad + math.pi / 2, 0.0, 0.05
+        fold_dir, fold_h = pose.yaw_rad + math.pi / 2, 0.0
     angle = _wrap_half_pi(pose.yaw_rad - (fold_dir + math.pi / 2))
     contact_width = min(open_width_mm, 2.0 * garment.thickness_mm + 0.2)
     common = dict(engagement_mm=engagement, fold_width_mm=width_above, angle_to_fold_rad=angle,
@@ -95,16 +96,38 @@ def decide_grip(scene: Scene, pose: Pose, open_width_mm: float, force_limit_n: f
                   force_grid_n=forces, compression_grid_mm=compression)
     if engagement < MIN_ENGAGEMENT_MM:  # nothing between the fingers, or only grazed
         return GripOutcome(kind="miss", slip_force_n=0.0, hold_probability=0.0, **common)
-    score = (1.1 * (min(engagement, 12.0) - 4.0) / 3.0
-             + 2.5 * (min(steepness, 1.5) - 0.35)
-             - 6.0 * (angle / (math.pi / 2)) ** 2
-             + 2.5 * (garment.friction - 0.5)
-             + 0.6)
-    p_hold = 1.0 / (1.0 + math.exp(-score))
+    pinned_mm = float(max(above[0], above[-1], 0.0))  # a finger came down on the cloth, not beside the fold
+    p_hold = hold_probability(engagement, width_above, angle, garment.friction, garment.bending_mm,
+                              garment.thickness_mm, pinned_mm)
     if rng.random() < p_hold:
         return GripOutcome(kind="hold", slip_force_n=math.inf, hold_probability=p_hold, **common)
+    if rng.random() < MISS_SHARE_OF_FAILURES:  # the fold collapsed or slid away before the fingers met it
+        return GripOutcome(kind="miss", slip_force_n=0.0, hold_probability=p_hold, **common)
     slip_force = float(force_limit_n * rng.uniform(0.04, 0.3))
     return GripOutcome(kind="slip", slip_force_n=slip_force, hold_probability=p_hold, **common)
+
+
+def hold_probability(engagement_mm: float, caught_width_mm: float, angle_to_fold_rad: float, friction: float,
+                     bending_mm: float, thickness_mm: float, pinned_mm: float) -> float:
+    """Chance that the closing fingers gather the fold into a doubled layer and hold it (a logistic in physics).
+
+    - the more cloth stands above the fingertips, the more is gathered (saturating past the gel's window);
+    - a caught part much wider than it is high buckles and slides out under the fingertips as they close;
+    - fingers closing at an angle to the fold push it aside rather than across;
+    - fabric-on-gel friction holds, stiff cloth (long bending length) springs back out, very thin cloth
+      slips between the fingertips' edges;
+    - a finger that came down on the fold's flank pins the cloth to the table, and it cannot be gathered.
+    """
+    aspect = caught_width_mm / max(engagement_mm, 1e-3)
+    score = (HOLD_BIAS
+             + 1.0 * (min(engagement_mm, 15.0) - 8.0) / 3.0
+             - 0.9 * (min(aspect, 5.0) - 1.8)
+             - 5.0 * (angle_to_fold_rad / (math.pi / 2)) ** 2
+             + 4.0 * (friction - 0.55)
+             - 0.8 * (bending_mm / 15.0 - 1.0)
+             - 0.6 * max(0.35 - thickness_mm, 0.0) / 0.25
+             - 0.8 * min(pinned_mm, 5.0))
+    return 1.0 / (1.0 + math.exp(-score))
 
 
 @dataclass(frozen=True)

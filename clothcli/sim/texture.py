@@ -93,10 +93,11 @@ def surface_relief(tex: Texture, shape: tuple[int, int], mm_per_px: float, angle
     du, dv = rng.uniform(0, 10 * tex.period_mm, size=2)
     u = c * x_mm + s * y_mm + du
     v = -s * x_mm + c * y_mm + dv
-    wobble = 0.06 * tex.period_mm * band_noise(rng, shape, 1.5 * tex.period_mm / mm_per_px)  # yarn irregularity
+    # yarn irregularity: the garment's own wobble of the threads
+    wobble = tex.irregularity * tex.period_mm * band_noise(rng, shape, 1.5 * tex.period_mm / mm_per_px)
     pattern = _structure(tex, u + wobble, v - wobble, rng, mm_per_px).astype(np.float32)
     pattern = (pattern - pattern.mean()) / (pattern.std() + 1e-9)
     relief = (tex.amplitude_mm * pattern).astype(np.float32)
     fibre_angle = angle_rad + float(rng.normal(0, 0.8))
-    fuzz = np.abs(fibre_noise(rng, shape, 0.6 / mm_per_px, fibre_angle)) * tex.fuzz_mm
+    fuzz = np.abs(fibre_noise(rng, shape, tex.fibre_mm / mm_per_px, fibre_angle)) * tex.fuzz_mm
     return relief, fuzz.astype(np.float32)

@@ -14,7 +14,7 @@ import numpy as np
 
 from clothcli.rig.config import RigConfig
 from clothcli.rig.protocols import GripperReading, Pose
-from clothcli.sim.depth_camera import DepthRenderer
+from clothcli.sim.depth_camera import DepthRenderer, garment_colour, render_rgb
 from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
 from clothcli.sim.garments import Garment, generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
@@ -24,7 +24,7 @@ from clothcli.sim.scene import Scene, build_scene
 from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
 
 ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
-STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS = range(1, 7)
+STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS, STREAM_RGB = range(1, 8)
 DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
 
 
@@ -49,6 +49,8 @@ class World:
                               [0, -0.398749, -0.917060, 1.0], [0, 0, 0, 1]])
         self.T_cam_to_world = np.asarray(depth.get("T_cam_to_world", default_T), dtype=np.float64)
         self.depth_width, self.depth_height = int(depth.get("width", 512)), int(depth.get("height", 424))
+        self.depth_rgb = bool(depth.get("rgb", False))  # also render a colour image (off by default: it costs)
+        self.garment_rgb = garment_colour(int(garment_seed), self.garment_id)
         sim = config.sim or {}
         self.fault_probabilities = fault_probabilities(sim)
         self.approach_speed_mm_s = float(sim.get("gripper_approach_speed_mm_s", 200.0))
@@ -176,6 +178,12 @@ class World:
 
     def depth_image(self) -> np.ndarray:
         return self.depth_renderer.render(self.scene, self.depth_rng)
+
+    def rgb_image(self) -> np.ndarray | None:
+        """The colour view registered to the depth image, where the rig file asks for it (devices.depth.rgb)."""
+        if not self.depth_rgb:
+            return None
+        return render_rgb(self.depth_renderer, self.scene, self.garment_rgb, self._rng(STREAM_RGB))
 
     def describe(self) -> dict[str, object]:
         g = self.garment
