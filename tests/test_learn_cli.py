@@ -11,6 +11,7 @@ from factories import make_record
 from learn_store import make_learn_store
 
 from clothcli.cli.app import run
+from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.checkpoint import CHECKPOINT_FILE
 from clothcli.learn.infer import CONFIDENCE_THRESHOLD, load_model, predict_frames, score_patches
 from clothcli.schema import load_schema
@@ -126,6 +127,19 @@ def test_library_functions_for_the_explorer(trained):
     depth = load_model(models["depth"])
     scores = score_patches(depth, [rec.depth_patch_m, rec.depth_patch_m * float("nan")])
     assert scores.shape == (2,) and ((scores >= 0) & (scores <= 1)).all()
+    with pytest.raises(ModelError, match="needs a depth model"):
+        score_patches(tactile, [rec.depth_patch_m])
+    with pytest.raises(ModelError, match="tactile prediction needs"):
+        predict_frames(depth, rec.frames_rgb, rec.background_rgb)
+    with pytest.raises(RecordingError, match="same sensor"):
+        predict_frames(tactile, rec.frames_rgb, rec.background_rgb[:10])
+
+
+def test_infer_with_a_depth_model_scores_the_grip(trained, capsys):
+    root, models = trained
+    assert run(["infer", str(_first_iteration(root)), "--model", str(models["depth"]), "--json"]) == 0
+    (prop,) = json.loads(capsys.readouterr().out)[0]["predictions"][0]["properties"]
+    assert prop["key"] == "grip_success" and prop["class_name"] in ("fail", "success")
 
 
 def _one_error_line(capsys, code, needle):

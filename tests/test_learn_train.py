@@ -52,6 +52,8 @@ def test_resume_continues_to_the_same_weights(store, tmp_path):
     train(store, tmp_path / "resumed", _config("tactile", epochs=2))
     resumed = train(store, tmp_path / "resumed", _config("tactile", epochs=4), resume=True)
     assert [r["epoch"] for r in resumed.history] == [1, 2, 3, 4]
+    with (tmp_path / "resumed" / "metrics.csv").open() as fh:
+        assert [int(r["epoch"]) for r in csv.DictReader(fh)] == [1, 2, 3, 4]
     a = load_checkpoint(straight.checkpoint)["model_state"]
     b = load_checkpoint(resumed.checkpoint)["model_state"]
     for key in a:

@@ -134,7 +134,7 @@ def make_split(garment_strata: dict[int, str], iterations: list[tuple[int, str, 
     """`iterations`: (garment id, path, success flag). `method='icra18'` takes the test garments from the
     catalog's `split` column (`garment_splits`), as the imported ICRA18 dataset defines them."""
     rng = np.random.default_rng(seed)
-    garments = sorted({g for g, _, _ in iterations} | set(garment_strata))
+    garments = sorted({g for g, _, _ in iterations})  # a garment without iterations would waste a test slot
     if method == "icra18":
         splits = garment_splits or {}
         unknown = [g for g in garments if splits.get(g) not in ("train", "test")]

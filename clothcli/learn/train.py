@@ -8,6 +8,7 @@ and RNG states: `--resume` continues from the last finished epoch after an inter
 from __future__ import annotations
 
 import csv
+import os
 import random
 import time
 from dataclasses import asdict, dataclass, field
@@ -121,13 +122,14 @@ def _progress(console: Console | None, enabled: bool, running_metrics: bool = Tr
     )
 
 
-def _append_metrics(path: Path, row: dict[str, Any]) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
-            writer.writeheader()
-        writer.writerow(row)
+def _write_metrics(path: Path, history: list[dict[str, Any]]) -> None:
+    """The whole history, rewritten atomically: after a resume the log holds each epoch exactly once."""
+    tmp = path.with_suffix(".csv.partial")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(history[-1]))
+        writer.writeheader()
+        writer.writerows(history)
+    os.replace(tmp, path)
 
 
 def _loader(dataset, batch: int, workers: int, shuffle: bool, seed: int, epoch: int, env: ddp.DistEnv,
@@ -244,9 +246,9 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
             if env.is_main:
                 row.update(_validate(model, val_set, config, device, keys, sizes))
                 history.append(row)
-                _append_metrics(out_dir / METRICS_FILE, row)
                 save_checkpoint(ckpt_path, _payload(model, optimizer, config, schema, split, epoch, history,
                                                     trained_s, keys, sizes, spec.input_hw, counts, root))
+                _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)
     return TrainResult(ckpt_path, history, trained_s, counts)
 
