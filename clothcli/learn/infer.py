@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -28,6 +27,7 @@ from clothcli.perception.contact import judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
 from clothcli.store.recording import iteration_filename, open_iteration
+from clothcli.store.video import decode_video_rgb, read_image_rgb
 
 CONFIDENCE_PROPERTY = "washing_method"
 CONFIDENCE_THRESHOLD = 0.75
@@ -151,34 +151,15 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         h5.close()
 
 
-def _read_image_rgb(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise RecordingError(f"{path}: not a readable image")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
 def read_video_rgb(path: str | Path) -> np.ndarray:
-    cap = cv2.VideoCapture(str(path))
-    frames = []
-    try:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
-    finally:
-        cap.release()
-    if not frames:
-        raise RecordingError(f"{path}: not a readable video (no frames decoded)")
-    return np.stack(frames)
+    return decode_video_rgb(path)[0]
 
 
 def predict_video(model: LoadedModel, path: str | Path, background: str | Path | None = None) -> Prediction:
     """A GelSight video file; without `background`, its first frame is taken as the no-contact frame
     (a closure starts with the gel free)."""
     frames = read_video_rgb(path)
-    bg = _read_image_rgb(Path(background)) if background else frames[0]
+    bg = read_image_rgb(background) if background else frames[0]
     return predict_frames(model, frames, bg, str(path))
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from clothcli.errors import RecordingError
 from clothcli.importers.icra18.kinect import KinectFileError, load_kinect
 from clothcli.importers.icra18.metadata import STATUS_SUCCESS, TrialEntry
 from clothcli.importers.icra18.source import BACKGROUND_NAME, KINECT_PREFIX, VIDEO_NAME
@@ -26,6 +27,7 @@ from clothcli.perception.contact import judge_contact
 from clothcli.perception.patch import PATCH_PIXELS, PATCH_SIZE_M, crop_patch
 from clothcli.perception.world_frame import GridSpec, depth_to_world_grid
 from clothcli.store.recording import IterationRecord
+from clothcli.store.video import decode_video_rgb
 
 DATASET_FPS = 30.0
 RIG_NAME = "icra18"
@@ -52,24 +54,13 @@ def read_video(path: Path) -> np.ndarray:
     """Every frame of an mp4 as RGB uint8 (T, H, W, 3); a file that decodes short of its header is refused."""
     if not path.is_file():
         raise TrialError(f"{path.name} is missing")
-    cap = cv2.VideoCapture(str(path))
     try:
-        if not cap.isOpened():
-            raise TrialError(f"{path.name} cannot be opened as a video (corrupt?)")
-        declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-        frames = []
-        while True:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    finally:
-        cap.release()
-    if not frames:
-        raise TrialError(f"{path.name} holds no decodable frame (corrupt?)")
+        frames, declared = decode_video_rgb(path)
+    except RecordingError as exc:
+        raise TrialError(str(exc)) from None
     if declared > 0 and len(frames) < declared:
         raise TrialError(f"{path.name} is truncated: {len(frames)} of {declared} frames decode")
-    return np.stack(frames)
+    return frames
 
 
 def read_background(path: Path, frame_shape: tuple[int, ...]) -> np.ndarray:
