@@ -3,7 +3,6 @@
 #
 #   bash examples/walkthrough.sh [DATA_DIR]      (default: a fresh temporary folder, kept for you to look at)
 #
-# Later features add their steps at the end (train, eval, infer, explore).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(dirname "$here")"
@@ -35,3 +34,23 @@ step label --export "$CLOTHCLI_DATA/labels.csv"
 step data check
 step data reindex
 step data info
+
+# 5. a small simulated dataset (8 garments x 6 iterations at 320x240) to learn on
+step sim dataset --preset small --seed 0
+step data info
+
+# 6. learn: the tactile image network and the depth (grip success) network, compact architecture
+#    (3 epochs on 48 iterations shows the flow, not accuracy: see the README for the benchmark)
+step train tactile --epochs 3 --workers 0
+step train depth --epochs 3 --workers 0
+step eval "$CLOTHCLI_DATA/models/tactile" --markdown "$CLOTHCLI_DATA/table2.md"
+step eval "$CLOTHCLI_DATA/models/depth"
+
+# 7. infer on one recording, then explore garment 42 closed loop (depth net picks, tactile net re-tries)
+first="$(find "$CLOTHCLI_DATA/recordings" -name 'iter_0000.h5' | sort | head -n 1)"
+step infer "$first" --model "$CLOTHCLI_DATA/models/tactile"
+step explore --garment 42 --tactile-model "$CLOTHCLI_DATA/models/tactile" \
+    --depth-model "$CLOTHCLI_DATA/models/depth" --max-trials 3
+step data check
+echo
+echo "done: everything is in $CLOTHCLI_DATA"
