@@ -27,6 +27,7 @@ from clothcli.rig.config import DEFAULT_RIG_PATH, RigConfig, load_rig
 from clothcli.rig.registry import Rig, build_rig
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog, make_session_id
+from clothcli.store.durable import fsync_path
 from clothcli.store.recording import (
     IterationRecord,
     frame_count,
@@ -245,16 +246,8 @@ def store_iteration(catalog: Catalog, rec: IterationRecord) -> Path:
         catalog.conn.execute("COMMIT")
     finally:
         staged.unlink(missing_ok=True)
-    _fsync_dir(folder)
+    fsync_path(folder)
     return final
-
-
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _counts_so_far(catalog: Catalog, session_id: str) -> SessionCounts:

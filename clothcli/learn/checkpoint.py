@@ -14,6 +14,7 @@ import torch
 
 from clothcli.errors import ModelError
 from clothcli.schema import Schema
+from clothcli.store.durable import fsync_path
 
 FORMAT_NAME = "clothcli-model"
 FORMAT_VERSION = 1
@@ -26,12 +27,9 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
     tmp = final.with_name(f".{final.name}.{os.getpid()}.partial")
     try:
         torch.save({"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **payload}, tmp)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_path(tmp)
         os.replace(tmp, final)
+        fsync_path(final.parent)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -21,6 +21,7 @@ import numpy as np
 
 from clothcli import __version__
 from clothcli.errors import RecordingError
+from clothcli.store.durable import fsync_path
 
 FORMAT_NAME = "clothcli-iteration"
 FORMAT_VERSION = 1
@@ -117,17 +118,9 @@ def write_iteration(
         with h5py.File(tmp, "w", libver=("v110", "latest")) as h5:
             _write_into(h5, rec, deflate_level, workers)
             h5.flush()
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_path(tmp)
         os.rename(tmp, final)
-        dir_fd = os.open(final.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        fsync_path(final.parent)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
