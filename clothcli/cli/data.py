@@ -50,8 +50,9 @@ def info_cmd(ctx: typer.Context) -> None:
         table.add_row(str(g.garment_id), g.source, str(g.sessions), str(g.iterations), str(g.valid),
                       str(g.invalid), str(g.unreviewed), str(g.usable), _labels_cell(g))
     console.print(table)
-    console.print("[dim]valid / invalid: reviewed by a person; unrev: not reviewed; usable: the person's verdict, "
-                  "else the automatic contact verdict; sess: sessions; iters: iterations[/]")
+    console.print("[dim]valid / invalid: the latest review verdict (a person's, or an automatic verdict accepted "
+                  "with review --accept-auto); unrev: not reviewed; usable: the review verdict, else the automatic "
+                  "contact verdict; sess: sessions; iters: iterations[/]")
 
 
 def _labels_cell(g: GarmentSummary) -> str:
