@@ -25,7 +25,7 @@ from clothcli.store.check import check_dataset
 from clothcli.store.recording import read_iteration
 
 HOST = "127.0.0.5"
-GARMENT, SEED, ITERATIONS = 4, 11, 3
+GARMENT, SEED, ITERATIONS = 4, 19, 3  # a seed whose 3 grips include contacts
 
 
 def rig_doc(gripper: dict | None, **procedure) -> dict:
@@ -34,6 +34,8 @@ def rig_doc(gripper: dict | None, **procedure) -> dict:
         doc["devices"]["gripper"] = gripper
     # the WSG 50 moves at 5 mm/s at the slowest; sim.yaml's 4 mm/s closure would be refused
     doc["procedure"].update({"close_speed_mm_s": 5.0, **procedure})
+    # the simulated fingers report the true width and force (no readout noise): the protocol is under test here
+    doc["sim"]["readout"] = {"model": "ideal"}
     return doc
 
 

@@ -18,12 +18,15 @@ from clothcli.sim.oracle import oracle_grasp
 from clothcli.sim.world import World
 
 
-def small_rig(faults: dict | None = None, width: int = 160, height: int = 120):
+def small_rig(faults: dict | None = None, width: int = 160, height: int = 120, readout: str | None = None):
+    """The default rig at a small GelSight size; `readout='ideal'` reports the true width/force and frame times."""
     cfg = load_rig()
     devices = dict(cfg.devices)
     tactile = devices["tactile"]
     devices["tactile"] = dataclasses.replace(tactile, params={**tactile.params, "width": width, "height": height})
     sim = {**cfg.sim, "faults": {**cfg.sim.get("faults", {}), **(faults or {})}}
+    if readout:
+        sim["readout"] = {"model": readout}
     return dataclasses.replace(cfg, devices=devices, sim=sim)
 
 
@@ -73,7 +76,7 @@ def test_depth_sees_the_cloth_height():
 
 
 def test_closure_reaches_the_force_limit_with_blank_frames_first():
-    world = World(small_rig(), 3, 0, 0)
+    world = World(small_rig(readout="ideal"), 3, 0, 0)
     kinds = []
     for it in range(6):
         world.begin_iteration(it)
@@ -88,7 +91,7 @@ def test_closure_reaches_the_force_limit_with_blank_frames_first():
 
 
 def test_world_clock_is_virtual_and_moves_advance_it():
-    world = World(small_rig(), 1, 0, 0)
+    world = World(small_rig(readout="ideal"), 1, 0, 0)
     t0 = world.clock_s
     world.move_arm(Pose(0.1, 0.0, 0.15, 0.0), 0.1, 0.3)
     assert world.clock_s - t0 == pytest.approx(1.0 + np.hypot(0.1, 0.0) / 0.1 - 1.0 + 0.1 / 0.3, rel=0.2)
@@ -165,11 +168,11 @@ def test_bad_fault_probability_is_a_config_error():
 
 def test_depth_camera_gives_a_colour_image_only_when_the_rig_asks():
     cfg = small_rig()
-    assert World(cfg, 7, 0, 3).rgb_image() is None
+    assert World(cfg, 9, 0, 3).rgb_image() is None
     depth = cfg.devices["depth"]
     cfg = dataclasses.replace(cfg, devices={**cfg.devices, "depth": dataclasses.replace(
         depth, params={**depth.params, "rgb": True})})
-    rig = build_rig(cfg, seed=3, garment_id=7)
+    rig = build_rig(cfg, seed=3, garment_id=9)  # a dye that stands out from the table
     with rig:
         frame = rig.depth.read()
     assert frame.rgb is not None and frame.rgb.shape == (424, 512, 3) and frame.rgb.dtype == np.uint8

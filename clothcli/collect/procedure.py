@@ -290,6 +290,9 @@ def _record(rig: Rig, index: int, ctx: IterationContext, progress: _Progress, st
     attrs["closure_frames"] = progress.closure_frames
     attrs["dropped_frames"] = progress.dropped_frames
     attrs["depth_retries"] = progress.depth_retries
+    truth = getattr(rig.context.shared.get("world"), "ground_truth", None)  # a simulated rig's grip, for reports
+    if callable(truth):
+        attrs.update(truth())
     return IterationRecord(
         garment_id=ctx.garment_id, session_id=ctx.session_id, iteration_index=index,
         rig_name=rig.config.name, sensor_id=ctx.sensor_id, frames_rgb=frames,

@@ -21,6 +21,7 @@ from clothcli.errors import ClothError, DeviceError
 from clothcli.explore.compare import Comparison, paired_grips
 from clothcli.explore.decision import Decision
 from clothcli.explore.loop import ExploreModels, ExploreSettings, explore_garment
+from clothcli.learn.calibration import auroc
 from clothcli.learn.checkpoint import load_checkpoint
 from clothcli.learn.splits import Split
 from clothcli.schema import Schema
@@ -76,6 +77,8 @@ class ExplorationOutcome:
     contacts: list[bool]
     confident: bool  # the re-trial answer reached the threshold
     correct: dict[str, dict[str, bool]]  # column → property key → whether the answer matched the label
+    # per trial with contact: (the confidence, the simulator's grip quality) — for the bad-grip AUROC
+    contact_trials: list[tuple[float, str]] = field(default_factory=list)
 
 
 def score(decision: Decision, truth: dict[str, int]) -> dict[str, bool]:
@@ -129,11 +132,32 @@ class TableThree:
         values = [a for a in (self.accuracy(column, k, garments) for k in self.names) if a is not None]
         return float(np.mean(values)) if values else None
 
+    def graded_trials(self) -> list[tuple[float, bool]]:
+        """(confidence, good grip) of every contact trial whose grip the simulator graded."""
+        return [(c, q == "good") for o in self.outcomes for c, q in o.contact_trials if q]
+
+    @property
+    def bad_grip_share(self) -> float | None:
+        graded = self.graded_trials()
+        return float(np.mean([not good for _, good in graded])) if graded else None
+
+    @property
+    def bad_grip_auroc(self) -> float | None:
+        """How well the confidence ranks good grips above poor ones (the simulator's ground truth; 0.5: not at
+        all, 1: perfectly); None without graded grips of both kinds (a real rig grades none)."""
+        graded = self.graded_trials()
+        return auroc(np.array([c for c, _ in graded]), np.array([g for _, g in graded])) if graded else None
+
     def summary_line(self) -> str:
-        return (f"{len(self.outcomes)} explorations ({len(self.garments)} garments × {self.repeats}); "
+        line = (f"{len(self.outcomes)} explorations ({len(self.garments)} garments × {self.repeats}); "
                 f"mean trials {self.mean_trials:.2f}; easy garments (< 2 trials on average) "
                 f"{self.easy_share:.0%}; confident {self.confident_share:.0%}; threshold "
                 f"{self.settings.threshold:.2f}, at most {self.settings.max_trials} trials")
+        area = self.bad_grip_auroc
+        if area is not None:
+            line += (f"; poor grips among contact trials {self.bad_grip_share:.0%}, confidence separates good from "
+                     f"poor grips with AUROC {area:.2f}")
+        return line
 
 
 Event = Callable[[str, dict[str, Any]], None]
@@ -161,7 +185,8 @@ def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int],
             outcome = ExplorationOutcome(
                 gid, repeat, ex.session_id, ex.seed, len(ex.trials), ex.contacts, ex.retrial.confident,
                 {"first": score(ex.first, truth), "retrial": score(ex.retrial, truth),
-                 "fused": score(ex.fused, truth)})
+                 "fused": score(ex.fused, truth)},
+                [(float(t.confidence), t.grip_quality) for t in ex.trials if t.contact and t.confidence is not None])
             if result.comparison is not None and ex.trials:
                 baseline, status, session_id = paired_grips(catalog, ex, policy_by_name(BASELINE_POLICY), stop)
                 _check_status(status, "", len(result.outcomes), total, session_id)

@@ -89,6 +89,7 @@ class Trial:
     prediction: Prediction | None  # the tactile network's, None when the trial recorded no frames
     confident: bool
     fault_reason: str = ""
+    grip_quality: str = ""  # the simulator's ground truth ('good', or the causes of a poor grip); '' on a real rig
 
     def view(self) -> TrialView:
         probs = None
@@ -114,7 +115,7 @@ def judge_trial(rec: IterationRecord, tactile: LoadedModel, depth_score: float |
         prediction = predict_frames(tactile, rec.frames_rgb, rec.background_rgb,
                                     f"trial {rec.iteration_index + 1}")
     trial = Trial(rec.iteration_index, rec.outcome, bool(rec.contact), depth_score, prediction, False,
-                  rec.fault_reason)
+                  rec.fault_reason, str(rec.attrs.get("sim_grip_quality", "") or ""))
     trial.confident = is_confident(trial.view(), threshold)
     return trial
 
@@ -179,7 +180,8 @@ def exploration_dict(ex: Exploration, schema: Schema) -> dict[str, Any]:
         "prediction": named(final.probs, schema),
         "trial_log": [{"trial": t.index + 1, "outcome": t.outcome, "contact": t.contact,
                        "depth_score": t.depth_score, "confident": t.confident,
-                       "washing_method_probability": t.confidence, "fault_reason": t.fault_reason}
+                       "washing_method_probability": t.confidence, "fault_reason": t.fault_reason,
+                       "sim_grip_quality": t.grip_quality}
                       for t in ex.trials],
     }
 

@@ -16,6 +16,7 @@ import numpy as np
 from torch.utils.data import DataLoader
 
 from clothcli.learn import ddp
+from clothcli.learn.calibration import calibrate, expected_calibration_error, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, collect_samples, make_dataset, worker_init
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
@@ -53,6 +54,8 @@ class ModelEval:
     names: dict[str, str]
     scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
     grip: dict[str, GripScore] = field(default_factory=dict)
+    temperatures: dict[str, float] = field(default_factory=dict)  # the model's calibration, applied to the scores
+    ece: dict[str, dict[str, float | None]] = field(default_factory=dict)  # set → head → expected calibration error
 
     def accuracy(self, set_name: str, key: str) -> float | None:
         return next((s.accuracy for s in self.scores[set_name] if s.key == key), None)
@@ -61,6 +64,8 @@ class ModelEval:
         doc = asdict(self)
         for set_name in self.scores:
             doc[f"mean_accuracy_{set_name}"] = mean_accuracy(self.scores[set_name])
+            values = [v for v in self.ece.get(set_name, {}).values() if v is not None]
+            doc[f"mean_ece_{set_name}"] = float(np.mean(values)) if values else None
         return doc
 
 
@@ -101,12 +106,16 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
         chance = {p.key: p.chance for p in schema.properties}
         names = {p.key: p.name for p in schema.properties}
     result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
-                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {})
+                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {},
+                       temperatures=temperatures_of(doc))
     for set_name, role in SETS.items():
         dataset = make_dataset(network, root, parts[role], contact, tuple(doc["input_hw"]), False, 0)
         loader = DataLoader(dataset, batch_size=batch, num_workers=workers, worker_init_fn=worker_init)
         probs, targets = predict(model, loader, torch_device, keys)
+        probs = calibrate(probs, result.temperatures)
         result.scores[set_name] = score_all(probs, targets, keys, sizes)
+        result.ece[set_name] = {k: expected_calibration_error(probs[k], targets[:, j]) if len(targets) else None
+                                for j, k in enumerate(keys)}
         if network == "depth":
             result.grip[set_name] = grip_score(probs[keys[0]], targets[:, 0] if len(targets) else targets)
     return result
@@ -133,7 +142,14 @@ def table_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:
         rows.append(["Mean", _fmt(float(np.mean(list(tactile[0].chance.values()))))]
                     + [_fmt(mean_accuracy(e.scores["seen"])) for e in tactile]
                     + [_fmt(mean_accuracy(e.scores["unseen"])) for e in tactile])
+        rows.append(["Calibration error (ECE, mean)", "–"] + [_fmt(mean_ece(e, "seen")) for e in tactile]
+                    + [_fmt(mean_ece(e, "unseen")) for e in tactile])
     return header, rows
+
+
+def mean_ece(e: ModelEval, set_name: str) -> float | None:
+    values = [v for v in e.ece.get(set_name, {}).values() if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def grip_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from clothcli.errors import ModelError, RecordingError
+from clothcli.learn.calibration import temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.models import DEPTH_HEAD
 from clothcli.learn.options import GRIP_CLASSES
@@ -43,6 +44,7 @@ class LoadedModel:
     keys: list[str]
     schema: Schema
     path: str
+    temperatures: dict[str, float] = field(default_factory=dict)  # per head, fitted on validation (calibration.py)
 
 
 @dataclass
@@ -82,7 +84,7 @@ def load_model(path: str | Path, schema: Schema | None = None) -> LoadedModel:
     schema = schema or load_schema()
     check_schema(doc, schema, p)
     return LoadedModel(model_from_checkpoint(doc), doc["network"], doc["arch"], tuple(doc["input_hw"]),
-                       list(doc["head_keys"]), schema, str(p))
+                       list(doc["head_keys"]), schema, str(p), temperatures_of(doc))
 
 
 def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str, **extra) -> Prediction:
@@ -102,7 +104,7 @@ def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str
 @torch.no_grad()
 def _forward(model: LoadedModel, x: np.ndarray) -> dict[str, np.ndarray]:
     out = model.model(torch.from_numpy(np.ascontiguousarray(x, np.float32)))
-    return {k: torch.softmax(v.float(), 1).numpy() for k, v in out.items()}
+    return {k: torch.softmax(v.float() / float(model.temperatures.get(k, 1.0)), 1).numpy() for k, v in out.items()}
 
 
 def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarray, source: str = "frames"

@@ -23,6 +23,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from clothcli.errors import ClothError, ModelError
 from clothcli.learn import ddp
+from clothcli.learn.calibration import fit_temperatures
 from clothcli.learn.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
 from clothcli.learn.datasets import (
     CONTACT_INDEX_FILE,
@@ -244,10 +245,14 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
             row = {"epoch": epoch + 1, "seconds": round(trained_s, 2), "lr": config.lr,
                    "train_loss": round(loss, 5), "train_acc": round(acc, 5)}
             if env.is_main:
-                row.update(_validate(model, val_set, config, device, keys, sizes))
+                scores, temperatures = _validate(model, val_set, config, device, keys, sizes)
+                row.update(scores)
                 history.append(row)
-                save_checkpoint(ckpt_path, _payload(model, optimizer, config, schema, split, epoch, history,
-                                                    trained_s, keys, sizes, spec.input_hw, counts, root))
+                payload = _payload(model, optimizer, config, schema, split, epoch, history, trained_s, keys, sizes,
+                                   spec.input_hw, counts, root)
+                payload["calibration"] = {"method": "temperature", "fitted_on": "validation",
+                                          "n": len(val_set), "temperatures": temperatures}
+                save_checkpoint(ckpt_path, payload)
                 _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)
     return TrainResult(ckpt_path, history, trained_s, counts)
@@ -275,18 +280,20 @@ def _train_epoch(net, optimizer, loader, keys, device, env, bar, task, grad_clip
     return float(total[0] / max(batches * env.world_size, 1)), float(total[1] / max(total[2], 1))
 
 
-def _validate(model, val_set, config: TrainConfig, device, keys, sizes) -> dict[str, Any]:
+def _validate(model, val_set, config: TrainConfig, device, keys, sizes) -> tuple[dict[str, Any], dict[str, float]]:
+    """The epoch's validation row, and each head's temperature fitted on the same predictions."""
     if len(val_set) == 0:
-        return {"val_loss": "", "val_acc": ""}
+        return {"val_loss": "", "val_acc": ""}, {k: 1.0 for k in keys}
     loader = DataLoader(val_set, batch_size=config.batch, num_workers=config.workers, worker_init_fn=worker_init)
     probs, targets = predict(model, loader, device, keys)
+    temperatures = fit_temperatures(probs, targets, keys)
     scores = score_all(probs, targets, keys, sizes)
     losses = [s.loss for s in scores if s.loss is not None]
     row: dict[str, Any] = {"val_loss": round(float(np.sum(losses)), 5) if losses else "",
                            "val_acc": round(mean_accuracy(scores) or 0.0, 5)}
     for s in scores:
         row[f"val_acc_{s.key}"] = "" if s.accuracy is None else round(s.accuracy, 5)
-    return row
+    return row, temperatures
 
 
 def _payload(model, optimizer, config: TrainConfig, schema: Schema, split: Split, epoch: int, history, trained_s,

@@ -1,10 +1,16 @@
-"""Simulated garments: (seed, garment id) → labels drawn from a wardrobe-like joint distribution + hidden physics.
+"""Simulated garments: (seed, garment id) → labels and the hidden physics that cause what the sensors see.
 
-The textile type drives every other label through one readable table (TEXTILES below): a row gives, per
-property, the classes a garment of that textile can have and their weights. The hidden physical parameters
-(thickness in mm, compliance, surface texture, friction, bending) are then drawn from the LABELS, so a
-property can only reach the sensors through physics: thickness decides the closure travel, smoothness the
-texture amplitude, fuzziness the fibre fuzz, softness the compliance, and so on.
+The textile type sets which classes a garment can have and how often (TEXTILES below: per property the
+classes and their weights, a wardrobe's proportions). WITHIN a textile, every label varies together with
+the physical parameters that cause it, as on real cloth (the causal table CAUSES below, repeated in the
+README): each property has a score on a physical scale (thickness in mm, relief depth, fibre fuzz,
+compliance, stretch; and for the other five a mix of yarn coarseness, weave cover, loft and wool content);
+the garment's class is the quantile of that score among the textile's classes, ordered along the scale
+(ORDER), so the textile's weights stay its class shares. The physical parameters are then rendered:
+no label enters physics.py, press.py or texture.py, only the parameters do.
+
+Five scores are not wholly physical: `LABEL_NOISE` of their variance is what no touch can tell (the
+occasion a garment was made for, a coating, a labeller's call; the paper's satin pajama).
 """
 
 from __future__ import annotations
@@ -138,6 +144,60 @@ FRICTION = {"satin": 0.25, "leather": 0.45, "plain": 0.5, "twill": 0.55, "crepe"
             "knit": 0.6, "pile": 0.6, "fleece": 0.8, "hairy": 0.8, "basket": 0.6}
 
 
+# ---- the causal table ------------------------------------------------------------------------------
+# property → (the physical parameters that cause it, how the sensors see them). Repeated in the README.
+CAUSES: dict[str, tuple[str, str]] = {
+    "thickness": ("thickness_mm", "closure travel and contact width, the fold's bend at the crest, press spread"),
+    "smoothness": ("texture.amplitude_mm", "depth of the imprinted weave relief"),
+    "fuzziness": ("texture.fuzz_mm, texture.fibre_mm", "loose fibres that touch first and flatten as the force rises"),
+    "softness": ("compliance", "force rise over the closure, blur of the relief, press spread"),
+    "stretchiness": ("stretch", "shear of the markers as the fold is drawn in"),
+    "durability": ("yarn coarseness (period), weave cover", "yarn spacing of the weave, gaps between the yarns"),
+    "woolen": ("wool_fraction", "crimped (curly) fibres, hairy yarns"),
+    "wind_proof": ("weave cover (texture.openness), thickness_mm",
+                   "gaps between the yarns where the gel touches nothing, closure travel"),
+    "season": ("thickness_mm, loft, wool_fraction", "closure travel, early give of lofty cloth, crimped fibres"),
+    "washing_method": ("yarn fineness, wool_fraction, loft, weave cover",
+                       "fine yarn spacing, crimped fibres, soft early give, open weave"),
+}
+# Classes along each property's physical scale, low to high (a textile's classes are cut in this order).
+ORDER: dict[str, tuple[str, ...]] = {
+    "thickness": ("very_thin", "thin", "thick", "very_thick", "extra_thick"),
+    "smoothness": ("very_smooth", "smooth", "normal", "not_smooth", "rough"),
+    "fuzziness": ("not_fuzzy", "a_little_fuzzy", "a_lot_fuzzy", "very_fuzzy"),
+    "softness": ("not_soft", "soft"),
+    "stretchiness": ("not_stretchy", "stretchy"),
+    "durability": ("not_durable", "durable"),
+    "woolen": ("not_woolen", "woolen"),
+    "wind_proof": ("not_wind_proof", "wind_proof"),
+    "season": ("summer", "all_season", "spring_fall", "winter"),  # warmth
+    "washing_method": ("machine_warm", "machine_cold", "machine_cold_gentle", "machine_cold_gentle_no_tumble",
+                       "hand_wash", "dry_clean"),  # delicacy
+}
+# The five properties without a scale of their own: weights of the garment's physical factors in their
+# score (each factor a standard normal: yarn coarseness, weave cover, loft, wool content, and the
+# thickness label's own latent).
+SCORES: dict[str, dict[str, float]] = {
+    "durability": {"yarn": 0.7, "cover": 0.7},  # thick yarns, tightly woven
+    "woolen": {"wool": 1.0},
+    "wind_proof": {"cover": 0.8, "thickness": 0.45},  # no gaps between the yarns, and many fibres in the way
+    "season": {"thickness": 0.6, "loft": 0.6, "wool": 0.35},  # warmth: still air in a thick, lofty, woolly layer
+    "washing_method": {"yarn": -0.6, "wool": 0.5, "loft": 0.35, "cover": -0.3},  # delicacy: fine, woolly, lofty, open
+}
+LABEL_NOISE = 0.3  # share of these five scores' variance that no touch can tell (occasion, coating, labeller)
+FACTORS = ("yarn", "cover", "loft", "wool")
+# weave cover: yarn diameter / yarn spacing, per family (low, high); the open area between yarns is
+# OPEN_GAIN × (1 - cover)², zero where no gaps can show (a hide, a pile that hides them)
+COVER = (0.55, 0.98)
+OPEN_GAIN = {"plain": 1.0, "twill": 0.7, "basket": 1.2, "rib": 0.5, "knit": 1.5, "net": 0.0, "leather": 0.0,
+             "satin": 0.4, "crepe": 1.0, "pile": 0.15, "fleece": 0.2, "hairy": 0.2}
+# loft: the share of the layer that is still air and gives at the first touch, per family (low, high)
+LOFT = {"plain": (0.0, 0.4), "twill": (0.0, 0.4), "basket": (0.0, 0.4), "rib": (0.1, 0.6), "knit": (0.2, 0.8),
+        "net": (0.0, 0.2), "leather": (0.0, 0.1), "satin": (0.0, 0.2), "crepe": (0.05, 0.35), "pile": (0.3, 0.8),
+        "fleece": (0.5, 1.0), "hairy": (0.4, 1.0)}
+WOOL_HAIR_MM = 0.004  # extra fibre fuzz of an all-wool yarn (woollen yarns are hairy)
+
+
 @dataclass(frozen=True)
 class Texture:
     family: str
@@ -149,6 +209,8 @@ class Texture:
     irregularity: float  # yarn wobble, fraction of the period
     fibre_mm: float  # length of the loose fibres
     seed: int  # fixes the garment's own irregularities
+    openness: float = 0.0  # share of the area that is gaps between the yarns (the gel touches nothing there)
+    crimp: float = 0.0  # 0 straight fibres … 1 the curly, crimped fibres of wool
 
 
 @dataclass(frozen=True)
@@ -166,18 +228,51 @@ class Garment:
     size_m: tuple[float, float]  # length, width on the table
     centre_m: tuple[float, float]
     rotation_rad: float
-
-
-def _choose(rng: np.random.Generator, spec: str) -> str:
-    options = [part.split(":") for part in spec.split()]
-    keys = [o[0] for o in options]
-    weights = np.array([float(o[1]) if len(o) > 1 else 1.0 for o in options])
-    return keys[int(rng.choice(len(keys), p=weights / weights.sum()))]
+    loft: float = 0.0  # share of the layer that is air: gives at the first touch
+    wool_fraction: float = 0.0  # wool content of the fibres
+    cover: float = 1.0  # yarn diameter / yarn spacing: how tightly it is woven
+    factors: dict[str, float] | None = None  # the latent physical factors (standard normals), for studies
 
 
 def _log_uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     lo, hi = bounds
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+
+def _log_lerp(bounds: tuple[float, float], t: float) -> float:
+    lo, hi = bounds
+    return float(math.exp(math.log(lo) + t * (math.log(hi) - math.log(lo))))
+
+
+def _lerp(bounds: tuple[float, float], t: float) -> float:
+    return float(bounds[0] + t * (bounds[1] - bounds[0]))
+
+
+def _cdf(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+def quantile_class(spec: str, order: tuple[str, ...], u: float) -> tuple[str, float]:
+    """The textile's class at quantile `u` of its score, classes cut along `order` by their weights;
+    and where in that class's share `u` lies (0…1), which places the garment on the class's physical range."""
+    options = [part.split(":") for part in spec.split()]
+    weights = {o[0]: float(o[1]) if len(o) > 1 else 1.0 for o in options}
+    keys = sorted(weights, key=order.index)
+    total = sum(weights.values())
+    lo = 0.0
+    for key in keys:
+        hi = lo + weights[key] / total
+        if u < hi or key == keys[-1]:
+            return key, float(np.clip((u - lo) / max(hi - lo, 1e-12), 0.0, 1.0))
+        lo = hi
+    raise AssertionError("unreachable")
+
+
+def property_score(prop: str, z: dict[str, float], noise: float) -> float:
+    """A standard-normal score of `prop`: its weighted physical factors, plus the untouchable part."""
+    weights = SCORES[prop]
+    physical = sum(w * z[name] for name, w in weights.items()) / math.sqrt(sum(w * w for w in weights.values()))
+    return math.sqrt(1.0 - LABEL_NOISE) * physical + math.sqrt(LABEL_NOISE) * noise
 
 
 @lru_cache(maxsize=64)
@@ -194,35 +289,54 @@ def generate_garment(seed: int, garment_id: int) -> Garment:
     deck = textile_deck(seed)
     textile = deck[garment_id % len(deck)]
     family, _, choices = TEXTILES[textile]
+    specs = dict(zip(PROPERTY_ORDER, choices, strict=True))
     rng = np.random.default_rng([seed, GARMENT_STREAM, 2, garment_id])
     if not family:
         family = FAMILIES[int(rng.integers(len(FAMILIES)))]
-    keys = {prop: _choose(rng, spec) for prop, spec in zip(PROPERTY_ORDER, choices, strict=True)}
+    z = {name: float(np.clip(rng.standard_normal(), -2.5, 2.5)) for name in (*FACTORS, *PROPERTY_ORDER[:5])}
+    keys: dict[str, str] = {}
+    within: dict[str, float] = {}
+    for prop in PROPERTY_ORDER:
+        score = z[prop] if prop not in SCORES else property_score(prop, z, float(rng.standard_normal()))
+        keys[prop], within[prop] = quantile_class(specs[prop], ORDER[prop], _cdf(score))
     labels = {prop: schema.get(prop).parse_value(key) for prop, key in keys.items()}
     labels["textile_type"] = schema.get("textile_type").parse_value(textile)
     labels = {key: labels[key] for key in schema.keys()}
 
-    thickness_mm = _log_uniform(rng, THICKNESS_MM[keys["thickness"]])
-    soft = keys["softness"] == "soft"
-    stretch = float(rng.uniform(0.5, 0.9) if keys["stretchiness"] == "stretchy" else rng.uniform(0.02, 0.2))
-    compliance = float(np.clip(rng.uniform(0.45, 0.85) if soft else rng.uniform(0.1, 0.4), 0, 1))
-    compliance = float(np.clip(compliance + 0.15 * stretch + (0.1 if family in ("fleece", "hairy", "pile") else 0),
-                               0.05, 0.98))
-    if textile in WEAVE:
-        median_mm, spread, aspect_range = WEAVE[textile]
-        period_mm = float(median_mm * math.exp(np.clip(rng.normal(0.0, spread), -2.0, 2.0)))
+    u = {name: _cdf(z[name]) for name in FACTORS}
+    wool_options = specs["woolen"].split()
+    if not any(o.startswith("woolen") for o in wool_options):
+        wool = 0.0
+    elif all(o.startswith("woolen") for o in wool_options):
+        wool = 0.6 + 0.4 * u["wool"]
     else:
-        period_mm, aspect_range = _log_uniform(rng, PERIOD_MM[family]), (0.3, 0.7)
+        wool = u["wool"]
+    loft = _lerp(LOFT[family], u["loft"])
+    cover = _lerp(COVER, u["cover"])
+    thickness_mm = _log_lerp(THICKNESS_MM[keys["thickness"]], within["thickness"])
+    stretch = _lerp((0.5, 0.9) if keys["stretchiness"] == "stretchy" else (0.02, 0.2), within["stretchiness"])
+    compliance = _lerp((0.45, 0.85) if keys["softness"] == "soft" else (0.1, 0.4), within["softness"])
+    compliance = float(np.clip(compliance + 0.15 * stretch + 0.15 * loft, 0.05, 0.98))
+    if textile in WEAVE:  # coarser yarns sit further apart: the factor spreads the textile's weave period
+        median_mm, spread, aspect_range = WEAVE[textile]
+        period_mm = float(median_mm * math.exp(np.clip(spread * z["yarn"], -2.0 * spread, 2.0 * spread)))
+    else:
+        period_mm, aspect_range = _log_lerp(PERIOD_MM[family], u["yarn"]), (0.3, 0.7)
+    aspect = float(rng.uniform(*aspect_range))
+    if family == "net":  # a net's holes are its open area: looser nets have bigger holes
+        aspect = _lerp((0.35, 0.8), 1.0 - u["cover"])
     texture = Texture(
         family=family,
         period_mm=period_mm,
         orientation_rad=float(rng.uniform(0, math.pi)),
-        amplitude_mm=_log_uniform(rng, TEXTURE_AMPLITUDE_MM[keys["smoothness"]]),
-        fuzz_mm=_log_uniform(rng, FUZZ_MM[keys["fuzziness"]]),
-        aspect=float(rng.uniform(*aspect_range)),
+        amplitude_mm=_log_lerp(TEXTURE_AMPLITUDE_MM[keys["smoothness"]], within["smoothness"]),
+        fuzz_mm=_log_lerp(FUZZ_MM[keys["fuzziness"]], within["fuzziness"]) + WOOL_HAIR_MM * wool,
+        aspect=aspect,
         irregularity=_log_uniform(rng, IRREGULARITY),
         fibre_mm=_log_uniform(rng, FIBRE_LENGTH_MM),
         seed=int(rng.integers(2**31)),
+        openness=float(OPEN_GAIN[family] * (1.0 - cover) ** 2),
+        crimp=float(wool),
     )
     friction = float(np.clip(FRICTION[family] * rng.uniform(0.85, 1.15), 0.1, 1.2))
     # bending length grows with thickness and stiffness (a cube-root law for plates, loosely)
@@ -233,4 +347,5 @@ def generate_garment(seed: int, garment_id: int) -> Garment:
         size_m=(float(rng.uniform(0.32, 0.48)), float(rng.uniform(0.24, 0.36))),
         centre_m=(float(rng.uniform(-0.03, 0.03)), float(rng.uniform(-0.03, 0.03))),
         rotation_rad=float(rng.uniform(-0.35, 0.35)),
+        loft=loft, wool_fraction=float(wool), cover=cover, factors=z,
     )

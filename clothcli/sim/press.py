@@ -6,6 +6,11 @@ image, the fold's crest crosses it `engagement` mm above them, rounded with the 
 the contact starts in a band and spreads as the force (press depth) grows; thick cloth spreads it more.
 The fabric relief imprints less sharply the more compliant the fabric is, and loose fibres touch first
 and are flattened as the press deepens. Everything here is geometry: no label enters.
+
+A poor grip is drawn as the real sensor would show it: cloth on part of the pad only (partial coverage), a
+hem or seam's ridge that takes the press (the texture shows along it only), a creeping fold whose relief is
+smeared along its slide, and a smudge on the gel (a deposit that fills the relief and presses as a blob).
+A light grip needs nothing here: the gel simply gets a small share of the force (see world.py).
 """
 
 from __future__ import annotations
@@ -24,6 +29,16 @@ PAD_BOTTOM_MM = 1.0  # the image's lower edge above the fingertips
 MAX_PRESS_MM = 1.0  # elastomer indentation at 20 N
 FUZZ_FLATTEN_MM = 0.25  # fibres are pressed flat over this much press depth
 NO_CLOTH = -10.0
+SEAM_SIGMA_MM = 1.5  # half width of a seam's ridge under the gel
+
+
+@dataclass(frozen=True)
+class Smudge:
+    """A deposit on the gel (dust, skin oil, a worn patch): where it sits, how big, how thick."""
+
+    centre_rc: tuple[float, float]  # (row, col) as fractions of the image
+    radius_mm: float
+    thickness_mm: float
 
 
 def press_depth_mm(force_n: float) -> float:
@@ -49,7 +64,7 @@ class PressGeometry:
 
 
 def build_press(garment: Garment, outcome: GripOutcome, dome_mm: np.ndarray, mm_per_px: float,
-                rng: np.random.Generator) -> PressGeometry:
+                rng: np.random.Generator, smudge: Smudge | None = None) -> PressGeometry:
     h, w = dome_mm.shape
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     y_mm = (h - 1 - yy) * mm_per_px + PAD_BOTTOM_MM  # height above the fingertips
@@ -61,20 +76,60 @@ def build_press(garment: Garment, outcome: GripOutcome, dome_mm: np.ndarray, mm_
     crest_drop = np.where(below_crest < bend_mm,
                           bend_mm - np.sqrt(np.maximum(bend_mm**2 - (bend_mm - np.maximum(below_crest, 0)) ** 2, 0)),
                           0.0)
-    spread = 1.0 + 1.5 * min(garment.thickness_mm, 3.0) * garment.compliance  # thick soft cloth fills the gaps
+    # thick soft cloth fills the gaps, and so does a lofty layer's air
+    spread = 1.0 + 1.5 * min(garment.thickness_mm, 3.0) * garment.compliance + 0.5 * garment.loft
     r_rows_mm = (8.0 + 4.0 * garment.thickness_mm) * spread
     r_cols_mm = 30.0 * spread
     centre_y = float(np.clip(outcome.engagement_mm * 0.55, 3.0, 12.0) + rng.normal(0, 1.0))
     centre_x = float(rng.normal(0, 1.5))
     bowl = -((y_mm - centre_y) ** 2) / (2 * r_rows_mm) - ((x_mm - centre_x) ** 2) / (2 * r_cols_mm)
     static = 0.45 * dome_mm / spread + bowl - crest_drop
-    static = np.where(below_crest > 0, static - static.max(), NO_CLOTH).astype(np.float32)
+    if outcome.seam is not None:  # the seam allowance's ridge, a line across the image at the seam's angle
+        offset_mm, angle, height_mm = outcome.seam
+        across = (y_mm - (outcome.engagement_mm - abs(offset_mm))) * math.cos(angle) - x_mm * math.sin(angle)
+        static = static + height_mm * np.exp(-0.5 * (across / SEAM_SIGMA_MM) ** 2)
+    cloth = below_crest > 0
+    lo_mm, hi_mm = outcome.coverage_mm
+    cloth &= (x_mm >= lo_mm) & (x_mm <= hi_mm)  # the fold's end or the garment's edge inside the pad
+    if not cloth.any():
+        cloth = below_crest > 0
+    static = np.where(cloth, static - static[cloth].max(), NO_CLOTH).astype(np.float32)
 
     warp_in_sensor = garment.rotation_rad + garment.texture.orientation_rad - outcome.fold_direction_rad
     relief, fuzz = surface_relief(garment.texture, (h, w), mm_per_px, warp_in_sensor, rng)
-    sigma_px = (0.012 + 0.045 * garment.compliance) / mm_per_px
+    sigma_px = (0.012 + 0.045 * garment.compliance + 0.03 * garment.loft) / mm_per_px
     relief = cv2.GaussianBlur(relief, (0, 0), sigma_px) * (1.0 - 0.45 * garment.compliance)
     drawn = float(rng.uniform(-0.3, 0.3))
     shear_dir = (math.cos(drawn), math.sin(drawn))  # mostly along the rows: the fold is drawn in
-    shear_gain = (0.05 + 0.25 * garment.stretch) * (3.0 if outcome.kind == "slip" else 1.0)
+    if outcome.creep_mm > 0.0:  # the imprint forms while the fold slides out along the rows: smeared
+        relief = smear(relief, outcome.creep_mm / mm_per_px, shear_dir)
+        fuzz = smear(fuzz, outcome.creep_mm / mm_per_px, shear_dir)
+    shear_gain = (0.05 + 0.25 * garment.stretch) * (3.0 if outcome.kind == "slip" else 1.0) + 0.5 * outcome.creep_mm
+    if smudge is not None:
+        relief, static = apply_smudge(smudge, relief, static, mm_per_px)
     return PressGeometry(static, relief.astype(np.float32), fuzz, shear_dir, shear_gain)
+
+
+def smear(field: np.ndarray, length_px: float, direction_rc: tuple[float, float]) -> np.ndarray:
+    """The average of `field` shifted along `direction_rc` over `length_px`: a relief imprinted while sliding."""
+    k = int(min(max(round(length_px), 1), 255)) | 1
+    if k < 3:
+        return field
+    kernel = np.zeros((k, k), np.float32)
+    c = k // 2
+    dr, dc = direction_rc
+    cv2.line(kernel, (int(round(c - c * dc)), int(round(c - c * dr))), (int(round(c + c * dc)), int(round(c + c * dr))),
+             1.0, 1)
+    return cv2.filter2D(field, -1, kernel / kernel.sum())
+
+
+def apply_smudge(smudge: Smudge, relief: np.ndarray, static: np.ndarray, mm_per_px: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The deposit fills the fabric's relief under it and presses into the gel as a smooth blob."""
+    h, w = relief.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r_px = smudge.radius_mm / mm_per_px
+    d2 = ((yy - smudge.centre_rc[0] * h) ** 2 + (xx - smudge.centre_rc[1] * w) ** 2) / (r_px * r_px)
+    blob = np.exp(-0.5 * d2 ** 2).astype(np.float32)  # flat-topped
+    on_cloth = static > NO_CLOTH / 2
+    return relief * (1.0 - blob), np.where(on_cloth, static + smudge.thickness_mm * blob, static)

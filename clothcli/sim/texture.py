@@ -4,6 +4,8 @@ The structure (weave, wales, loops, holes, grain) comes from the garment's Textu
 come from the iteration's generator, because each grasp lands on a different spot of the garment.
 All patterns are normalised to unit standard deviation and scaled by the garment's amplitude, so what the
 sensor sees differs by geometry only (period, shape, orientation, depth, fuzz), never by a constant.
+Gaps between the yarns (a loosely woven cloth's open area) sink the pattern's lowest points below the
+press, so the gel touches nothing there; wool's crimped fibres lie in curls, not straight.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ import cv2
 import numpy as np
 
 from clothcli.sim.garments import Texture
+
+CRIMP_WAVE = 0.35  # curl amplitude of a fully crimped fibre, as a share of its half length
+GAP_DEPTH_MM = 0.25  # how far below the yarn tops a gap between yarns lies (deeper than the press reaches)
 
 
 def band_noise(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) -> np.ndarray:
@@ -29,15 +34,20 @@ def band_noise(rng: np.random.Generator, shape: tuple[int, int], scale_px: float
     return dog / (dog.std() + 1e-9)
 
 
-def fibre_noise(rng: np.random.Generator, shape: tuple[int, int], length_px: float, angle_rad: float) -> np.ndarray:
-    """Unit-std streaks `length_px` long along `angle_rad`: loose fibres lying on the fabric."""
+def fibre_noise(rng: np.random.Generator, shape: tuple[int, int], length_px: float, angle_rad: float,
+                crimp: float = 0.0) -> np.ndarray:
+    """Unit-std streaks `length_px` long along `angle_rad`: loose fibres lying on the fabric; crimped fibres
+    (`crimp` → 1, wool) wave across their length in about two curls."""
     h, w = shape
     white = rng.standard_normal((h, w), dtype=np.float32)
     k = max(int(length_px) | 1, 3)
     kernel = np.zeros((k, k), np.float32)
     c = k // 2
-    cv2.line(kernel, (int(c - c * math.cos(angle_rad)), int(c - c * math.sin(angle_rad))),
-             (int(c + c * math.cos(angle_rad)), int(c + c * math.sin(angle_rad))), 1.0, 1)
+    t = np.linspace(-1.0, 1.0, 24)
+    wave = CRIMP_WAVE * crimp * np.sin(2.0 * math.pi * t * 2.0)
+    ca, sa = math.cos(angle_rad), math.sin(angle_rad)
+    pts = np.stack([c + c * (t * ca - wave * sa), c + c * (t * sa + wave * ca)], axis=1)
+    cv2.polylines(kernel, [np.rint(pts).astype(np.int32)], False, 1.0, 1)
     streaks = cv2.filter2D(white, -1, kernel / kernel.sum())
     return streaks / (streaks.std() + 1e-9)
 
@@ -98,6 +108,9 @@ def surface_relief(tex: Texture, shape: tuple[int, int], mm_per_px: float, angle
     pattern = _structure(tex, u + wobble, v - wobble, rng, mm_per_px).astype(np.float32)
     pattern = (pattern - pattern.mean()) / (pattern.std() + 1e-9)
     relief = (tex.amplitude_mm * pattern).astype(np.float32)
+    if tex.openness > 1e-3:  # the lowest points of the weave are the gaps between its yarns
+        cut = float(np.quantile(pattern[::4, ::4], min(tex.openness, 0.5)))
+        relief -= np.where(pattern < cut, GAP_DEPTH_MM, 0.0).astype(np.float32)
     fibre_angle = angle_rad + float(rng.normal(0, 0.8))
-    fuzz = np.abs(fibre_noise(rng, shape, tex.fibre_mm / mm_per_px, fibre_angle)) * tex.fuzz_mm
+    fuzz = np.abs(fibre_noise(rng, shape, tex.fibre_mm / mm_per_px, fibre_angle, tex.crimp)) * tex.fuzz_mm
     return relief, fuzz.astype(np.float32)

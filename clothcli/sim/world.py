@@ -4,6 +4,11 @@ It holds the garment, the cloth scene of the current iteration, the arm pose, th
 VIRTUAL clock: motions and frames advance it, nothing sleeps. Every per-iteration random choice is seeded
 from (session seed, garment id, iteration index), so iteration k of a resumed session equals iteration k
 of an uninterrupted one; the cloth resettles (new wrinkles) at each iteration, as a grasp disturbs it.
+What the devices REPORT is not what happened: the gripper's force and width pass through a readout model
+(readout.py: offsets, gain, ripple, quanta, bending fingers), the closure's speed and hand-over width
+jitter, camera frames come with timing jitter and drops. What happened is kept as the simulator's ground
+truth (`ground_truth()`: the grip's quality and its causes), stored with each iteration as `x_sim_*`
+attributes for reports; nothing that learns reads them.
 """
 
 from __future__ import annotations
@@ -19,12 +24,15 @@ from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
 from clothcli.sim.garments import Garment, generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.physics import Closure, decide_grip
-from clothcli.sim.press import PressGeometry, build_press
+from clothcli.sim.press import PressGeometry, Smudge, build_press
+from clothcli.sim.readout import GraspReadout, frame_period_s, readout_spec, session_gain
 from clothcli.sim.scene import Scene, build_scene
 from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
 
 ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
 STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS, STREAM_RGB = range(1, 8)
+STREAM_READOUT, STREAM_GEL = 8, 9
+GEL_SMUDGE_PROBABILITY = 0.08  # default share of iterations with a deposit on the gel (`sim.gel_smudge_probability`)
 DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
 
 
@@ -54,6 +62,9 @@ class World:
         sim = config.sim or {}
         self.fault_probabilities = fault_probabilities(sim)
         self.approach_speed_mm_s = float(sim.get("gripper_approach_speed_mm_s", 200.0))
+        self.readout = readout_spec(sim)
+        self.force_gain = session_gain(self.readout, np.random.default_rng([self.session_seed, STREAM_READOUT]))
+        self.smudge_probability = float(sim.get("gel_smudge_probability", GEL_SMUDGE_PROBABILITY))
         self.sensor_index = choose_sensor(self.session_seed, int(sim.get("n_sensors", 5)))
         self._sensor: SimSensor | None = None
         self._depth_renderer: DepthRenderer | None = None
@@ -84,12 +95,20 @@ class World:
         self.clock_s = max(self.clock_s, ITERATION_CLOCK_S * self.iteration_index)
         self._scene: Scene | None = None
         self.closure, self._press = None, None
+        self._last_closure: Closure | None = None
         self.closure_frames = 0
         self.grip_rng = self._rng(STREAM_GRIP)
         self.press_rng = self._rng(STREAM_PRESS)
         self.tactile_rng = self._rng(STREAM_TACTILE)
         self.depth_rng = self._rng(STREAM_DEPTH)
         self.faults: FaultPlan = draw_faults(self.fault_probabilities, self._rng(STREAM_FAULTS))
+        self.readout_rng = self._rng(STREAM_READOUT)
+        self.grasp_readout: GraspReadout | None = None
+        gel = self._rng(STREAM_GEL)
+        self.smudge: Smudge | None = None
+        if gel.random() < self.smudge_probability:
+            self.smudge = Smudge((float(gel.uniform(0.2, 0.9)), float(gel.uniform(0.15, 0.85))),
+                                 float(gel.uniform(1.5, 4.0)), float(gel.uniform(0.05, 0.2)))
 
     @property
     def scene(self) -> Scene:
@@ -127,20 +146,27 @@ class World:
         """Start closing at constant speed from the current width; the outcome is decided by the scene now."""
         self._settle_closure()
         outcome = decide_grip(self.scene, self.arm_pose, self.gripper_width_mm, force_limit_n, self.grip_rng)
-        self.closure = Closure(self.clock_s, self.gripper_width_mm, float(speed_mm_s), float(force_limit_n), outcome,
-                               approach_speed_mm_s=self.approach_speed_mm_s)
+        spec, rng = self.readout, self.readout_rng
+        speed = float(speed_mm_s) * float(np.clip(1.0 + rng.normal(0.0, spec.speed_jitter), 0.7, 1.3))
+        margin = float(max(1.0 + rng.normal(0.0, spec.approach_margin_sd_mm), 0.2))
+        self.closure = Closure(self.clock_s, self.gripper_width_mm, speed, float(force_limit_n), outcome,
+                               approach_speed_mm_s=self.approach_speed_mm_s, approach_margin_mm=margin)
+        self.grasp_readout = GraspReadout.draw(spec, self.force_gain, rng)
         self._press = None
         self.closure_frames = 0
 
     def gripper_reading(self) -> GripperReading:
-        if self.closure is None:
+        """What the gripper reports: the closure's true state through this grasp's readout errors."""
+        if self.closure is None or self.grasp_readout is None:
             return GripperReading(self.gripper_width_mm, 0.0, False, False, self.clock_s)
         width, force, moving, blocked = self.closure.state_at(self.clock_s)
-        return GripperReading(width, force, moving, blocked, self.clock_s)
+        readout = self.grasp_readout
+        return GripperReading(readout.width_mm(width, force), readout.force_n(force), moving, blocked, self.clock_s)
 
     def _settle_closure(self) -> None:
         if self.closure is not None:
             self.gripper_width_mm = self.closure.state_at(self.clock_s)[0]
+            self._last_closure = self.closure
             self.closure = None
             self._press = None
 
@@ -157,9 +183,10 @@ class World:
     # ---- sensors ------------------------------------------------------------------------------------
     def tactile_frame(self, extra_periods: int = 0) -> tuple[np.ndarray, float]:
         """Advance one frame period (plus any lost ones) and render the closure state at that instant."""
-        self.clock_s += (1 + extra_periods) / self.fps
+        step_s = frame_period_s(self.readout, self.fps, self.tactile_rng) + extra_periods / self.fps
+        self.clock_s += step_s
         if self.closure is not None:
-            self.closure_frames += 1 + extra_periods
+            self.closure_frames += max(int(round(step_s * self.fps)), 1)
         return self.render_tactile(), self.clock_s
 
     def render_tactile(self) -> np.ndarray:
@@ -171,10 +198,28 @@ class World:
             return sensor.blank(self.tactile_rng)
         if self._press is None:
             self._press = build_press(self.garment, self.closure.outcome, sensor.optics.dome_mm,
-                                      sensor.optics.mm_per_px, self.press_rng)
+                                      sensor.optics.mm_per_px, self.press_rng, self.smudge)
         press = self._press
-        shear_mm = press.shear_gain_mm * force / max(self.closure.force_limit_n, 1e-6)
-        return sensor.render(press.indentation(force), press.shear_dir, shear_mm, self.tactile_rng)
+        gel_force = force * self.closure.outcome.gel_force_share  # the rest goes through the fingertips' edge
+        shear_mm = press.shear_gain_mm * gel_force / max(self.closure.force_limit_n, 1e-6)
+        return sensor.render(press.indentation(gel_force), press.shear_dir, shear_mm, self.tactile_rng)
+
+    def ground_truth(self) -> dict[str, object]:
+        """What the current iteration's grip really was (stored as `x_sim_*` attributes; never learned from)."""
+        if self.closure is None and self.iteration_index < 0:
+            return {}
+        out: dict[str, object] = {"sim_smudge": self.smudge is not None}
+        closure = self.closure or self._last_closure
+        if closure is None:
+            return out
+        o = closure.outcome
+        quality = o.quality
+        if quality and self.smudge is not None:
+            quality = "smudge" if quality == "good" else quality + "+smudge"
+        out.update({"sim_grip": o.kind, "sim_grip_quality": quality, "sim_coverage": round(o.coverage, 4),
+                    "sim_seam": o.seam is not None, "sim_gel_force_share": round(o.gel_force_share, 4),
+                    "sim_creep_mm": round(o.creep_mm, 4), "sim_close_speed_mm_s": round(closure.speed_mm_s, 4)})
+        return out
 
     def depth_image(self) -> np.ndarray:
         return self.depth_renderer.render(self.scene, self.depth_rng)
