@@ -79,7 +79,7 @@ def fit_predict(x_train: np.ndarray, y_train: np.ndarray, x_eval: list[np.ndarra
     yt = torch.tensor(y_train, dtype=torch.int64)
     weight = torch.zeros(xt.shape[1], n_classes, dtype=torch.float64, requires_grad=True)
     bias = torch.zeros(n_classes, dtype=torch.float64, requires_grad=True)
-    opt = torch.optim.LBFGS([weight, bias], max_iter=300, line_search_fn="strong_wolfe")
+    opt = torch.optim.LBFGS([weight, bias], max_iter=100, line_search_fn="strong_wolfe")
 
     def closure() -> torch.Tensor:
         opt.zero_grad()
