@@ -79,7 +79,7 @@ def fit_predict(x_train: np.ndarray, y_train: np.ndarray, x_eval: list[np.ndarra
     yt = torch.tensor(y_train, dtype=torch.int64)
     weight = torch.zeros(xt.shape[1], n_classes, dtype=torch.float64, requires_grad=True)
     bias = torch.zeros(n_classes, dtype=torch.float64, requires_grad=True)
-    opt = torch.optim.LBFGS([weight, bias], max_iter=100, line_search_fn="strong_wolfe")
+    opt = torch.optim.LBFGS([weight, bias], max_iter=100, tolerance_grad=1e-6, line_search_fn="strong_wolfe")
 
     def closure() -> torch.Tensor:
         opt.zero_grad()
@@ -185,6 +185,7 @@ def to_markdown(audit: Audit, cnn: list[tuple[str, dict]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    torch.set_num_threads(1)  # many tiny fits: threads only add synchronisation
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("data", type=Path, help="the dataset root")
     ap.add_argument("--model", type=Path, help="the tactile model whose split is used (default DATA/models/tactile)")

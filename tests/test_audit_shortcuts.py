@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 from learn_store import make_learn_store
 
-from clothcli.learn.train import TrainConfig, train
+from clothcli.learn.checkpoint import save_checkpoint
+from clothcli.learn.train import TrainConfig, split_for
+from clothcli.schema import load_schema
+from clothcli.store.catalog import Catalog
 
 AUDIT = Path(__file__).resolve().parents[1] / "bench" / "audit_shortcuts.py"
 
@@ -35,7 +38,9 @@ def test_logistic_regression_separates_what_is_separable(audit):
 
 def test_the_audit_runs_on_the_models_split_beside_the_networks(audit, tmp_path, capsys):
     root = make_learn_store(tmp_path / "data", n_garments=6, iterations=5)
-    train(root, root / "models" / "tactile", TrainConfig("tactile", epochs=1, batch=8, workers=0, device="cpu"))
+    with Catalog.open(root, create=False) as catalog:  # the audit reads only the model's split
+        split = split_for(catalog, load_schema(), TrainConfig("tactile"))
+    save_checkpoint(root / "models" / "tactile" / "model.pt", {"network": "tactile", "split": split.to_dict()})
     cnn = tmp_path / "t2.json"
     cnn.write_text(json.dumps([{"network": "tactile", "input": "image", "scores": {
         s: [{"key": "thickness", "accuracy": 0.5}] for s in ("seen", "unseen")}}]))

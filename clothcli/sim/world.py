@@ -206,8 +206,6 @@ class World:
 
     def ground_truth(self) -> dict[str, object]:
         """What the current iteration's grip really was (stored as `x_sim_*` attributes; never learned from)."""
-        if self.closure is None and self.iteration_index < 0:
-            return {}
         out: dict[str, object] = {"sim_smudge": self.smudge is not None}
         closure = self.closure or self._last_closure
         if closure is None:
