@@ -24,6 +24,9 @@ CATALOG_FILENAME = "catalog.sqlite"
 RECORDINGS_DIR = "recordings"
 LABEL_KINDS = ("person", "imported", "sim_truth")  # precedence: a person's label wins
 VERDICTS = ("valid", "invalid")
+# a person took a verdict back (undo on the review page): the iteration counts as unreviewed again; the
+# history keeps the verdict and its withdrawal
+VERDICT_WITHDRAWN = "withdrawn"
 
 _SCHEMA_SQL = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -80,7 +83,7 @@ CREATE INDEX IF NOT EXISTS iterations_by_garment ON iterations(garment_id);
 CREATE TABLE IF NOT EXISTS reviews (
   id INTEGER PRIMARY KEY AUTOINCREMENT,
   iteration_id INTEGER NOT NULL REFERENCES iterations(id),
-  verdict TEXT NOT NULL,              -- 'valid', 'invalid'
+  verdict TEXT NOT NULL,              -- 'valid', 'invalid', 'withdrawn' (undone: unreviewed again)
   source TEXT NOT NULL,               -- 'person', 'auto' (accepted automatic verdict)
   author TEXT NOT NULL,
   note TEXT NOT NULL DEFAULT '',
@@ -136,7 +139,9 @@ class IterationRow:
 
 _ITER_SELECT = """
 SELECT i.id, i.session_id, i.iteration_index, i.garment_id, i.path, i.contact, i.contact_score, i.outcome,
-       i.n_frames, i.sensor_id, i.started_at, i.finished_at, r.verdict, r.source
+       i.n_frames, i.sensor_id, i.started_at, i.finished_at,
+       CASE WHEN r.verdict = 'withdrawn' THEN NULL ELSE r.verdict END,
+       CASE WHEN r.verdict = 'withdrawn' THEN NULL ELSE r.source END
 FROM iterations i
 LEFT JOIN reviews r ON r.id = (SELECT MAX(id) FROM reviews WHERE iteration_id = i.id)
 """
@@ -413,22 +418,47 @@ class Catalog:
             (int(iteration_id), verdict, source, author or _user(), note, utc_now()),
         )
 
-    def add_reviews(self, reviews: list[tuple[int, str, str, str, str]]) -> None:
-        """Record (iteration_id, verdict, source, author, note) verdicts in ONE transaction: all or none."""
+    def add_reviews(self, reviews: list[tuple[int, str, str, str, str]],
+                    expect_latest: dict[int, int | None] | None = None) -> list[int]:
+        """Record (iteration_id, verdict, source, author, note) verdicts in ONE transaction: all or none.
+
+        Returns the new review ids, in order. With `expect_latest` ({iteration_id: review id or None}),
+        a review is only added where that iteration's latest review is still the expected one (checked
+        inside the same write transaction, so a verdict another reviewer committed meanwhile is never
+        overridden); the skipped ones get id None.
+        """
         for _, verdict, *_rest in reviews:
-            if verdict not in VERDICTS:
+            if verdict not in (*VERDICTS, VERDICT_WITHDRAWN):
                 raise CatalogError(f"verdict {verdict!r} is not one of {', '.join(VERDICTS)}")
         now, user = utc_now(), _user()
         rows = [(int(i), v, src, author or user, note, now) for i, v, src, author, note in reviews]
+        ids: list[int | None] = []
 
         def insert() -> None:
+            ids.clear()
             with self.conn:
                 self.conn.execute("BEGIN IMMEDIATE")
-                self.conn.executemany(
-                    "INSERT INTO reviews(iteration_id, verdict, source, author, note, created_at) "
-                    "VALUES (?, ?, ?, ?, ?, ?)", rows)
+                for row in rows:
+                    if expect_latest is not None and self._latest_review_id(row[0]) != expect_latest.get(row[0]):
+                        ids.append(None)
+                        continue
+                    ids.append(self.conn.execute(
+                        "INSERT INTO reviews(iteration_id, verdict, source, author, note, created_at) "
+                        "VALUES (?, ?, ?, ?, ?, ?)", row).lastrowid)
 
         _retry(insert)
+        return ids
+
+    def _latest_review_id(self, iteration_id: int) -> int | None:
+        row = self.conn.execute("SELECT MAX(id) FROM reviews WHERE iteration_id = ?", (int(iteration_id),)).fetchone()
+        return None if row[0] is None else int(row[0])
+
+    def reviews_since(self, review_id: int) -> list[dict[str, Any]]:
+        """Every review recorded after `review_id`, oldest first (what a watching page has not seen)."""
+        return [dict(r) for r in self.conn.execute("SELECT * FROM reviews WHERE id > ? ORDER BY id", (int(review_id),))]
+
+    def last_review_id(self) -> int:
+        return int(self.conn.execute("SELECT COALESCE(MAX(id), 0) FROM reviews").fetchone()[0])
 
     def review_counts(self, garment_id: int | None = None, session_id: str | None = None) -> dict[str, int]:
         """Iterations by review state ('valid', 'invalid', 'unreviewed') and by `effective_valid`."""

@@ -10,37 +10,19 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Rectangle
 
 from clothcli.store.recording import IterationRecord
+from clothcli.viz.frames import MAX_CONTACT_RGB, fit_width, sample_frame_indices
 
-MAX_CONTACT_COLOUR = "#d62728"
+__all__ = ["sample_frame_indices", "fit_width", "draw_frame", "draw_depth_patch", "draw_width_force",
+           "draw_contact_share", "frame_title"]
+
+MAX_CONTACT_COLOUR = "#{:02x}{:02x}{:02x}".format(*MAX_CONTACT_RGB)
 GRIP_COLOUR = "#ff7f0e"
 CANDIDATE_COLOUR = "#ff3fd0"  # magenta: visible on viridis and on white
-
-
-def sample_frame_indices(n_frames: int, count: int, must_include: int = -1) -> list[int]:
-    """`count` frame indices spread evenly over the video, always holding `must_include` (if >= 0)."""
-    if n_frames <= 0:
-        return []
-    count = max(1, min(count, n_frames))
-    picked = {int(round(x)) for x in np.linspace(0, n_frames - 1, count)}
-    if 0 <= must_include < n_frames and must_include not in picked:
-        nearest = min(picked, key=lambda i: (abs(i - must_include), i))
-        picked.discard(nearest)
-        picked.add(must_include)
-    return sorted(picked)
-
-
-def fit_width(image: np.ndarray, max_width_px: int) -> np.ndarray:
-    """Shrink (area average) to at most `max_width_px` wide: a sheet cell shows no more, and draws faster."""
-    h, w = image.shape[:2]
-    if w <= max_width_px:
-        return image
-    return cv2.resize(image, (max_width_px, max(1, round(h * max_width_px / w))), interpolation=cv2.INTER_AREA)
 
 
 def draw_frame(ax: Axes, frame: np.ndarray, title: str, highlight: bool = False, fontsize: float = 8,

@@ -11,11 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.figure import Figure
 
-from clothcli.perception.contact import DEFAULT_AREA_THRESHOLD, ContactVerdict, contact_map
+from clothcli.perception.contact import DEFAULT_AREA_THRESHOLD, ContactVerdict
 from clothcli.store.recording import IterationRecord
-from clothcli.viz import draw
+from clothcli.viz import draw, frames
 
 GRID_ROWS, GRID_COLS = 3, 6
 SHEET_SIZE_IN = (16.0, 11.5)
@@ -78,9 +80,11 @@ def _draw_reference_column(fig: Figure, spec, rec: IterationRecord, max_contact_
     draw.draw_frame(fig.add_subplot(col[0]), rec.background_rgb, "background\n(sensor, no contact)")
     ax = fig.add_subplot(col[1])
     if max_contact_index >= 0:
-        change = contact_map(rec.frames_rgb[max_contact_index], rec.background_rgb)
-        im = ax.imshow(100 * change, cmap="magma", vmin=0, vmax=max(30.0, float(np.percentile(100 * change, 99))))
-        cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
+        change_pct = frames.change_percent(rec.frames_rgb[max_contact_index], rec.background_rgb)
+        scale_pct = frames.change_scale_pct(change_pct)
+        ax.imshow(frames.change_rgb(change_pct, scale_pct))
+        colours = ScalarMappable(Normalize(0.0, scale_pct), ListedColormap(frames.magma_lut_rgb() / 255.0))
+        cb = fig.colorbar(colours, ax=ax, fraction=0.046, pad=0.03)
         cb.set_label("change vs background (%)", fontsize=7)
         cb.ax.tick_params(labelsize=6)
     ax.set_xticks([])
