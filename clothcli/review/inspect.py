@@ -122,7 +122,8 @@ def attributes(insp: Inspection) -> list[tuple[str, str]]:
         out.append((f"x_{key}", f"{value:.4g}" if isinstance(value, float | np.floating) else str(value)))
     for review in insp.history:
         note = f" — {review['note']}" if review.get("note") else ""
-        out.append((f"review #{review['id']}", f"{review['verdict']} by {review['author']} ({review['source']}){note}"))
+        out.append((f"review #{review['id']}", f"{review['verdict']} by {review['author']} ({review['source']}) "
+                                               f"{review['created_at']}{note}"))
     return out
 
 

@@ -46,8 +46,8 @@ function el(tag, cls, text) {
 
 function shortRef(item) {
   // session ids are g0042-c-20261212T121900-1a2b: the garment is shown apart, the tail tells sessions apart
-  const tail = item.session.split("-").slice(-2).join("-");
-  return `garment ${item.garment} · ${tail} #${item.index}`;
+  const tail = item.session.split("-").pop();
+  return `garment ${item.garment} · session …${tail} · #${item.index}`;
 }
 
 function stateOf(item) { return item.verdict || "unreviewed"; }
@@ -98,6 +98,7 @@ function buildTile(item, position) {
   tile.addEventListener("click", () => setFocus(position));
   tile.addEventListener("dblclick", () => { setFocus(position); openSheet(); });
   tile.addEventListener("mouseenter", () => showDetails(item.id));
+  tile.addEventListener("mouseleave", () => { if (focused()) showDetails(focused().id); });
   fillTile(tile, item);
   return tile;
 }
@@ -190,21 +191,26 @@ function columns() {
 }
 
 let detailsTimer = null;
+let detailsFor = null;  // the iteration the panel shows: a late answer for another one is dropped
 function showDetails(id) {
   clearTimeout(detailsTimer);
   const item = state.items.find((it) => it.id === id);
   if (!item) return;
+  detailsFor = id;
   $("side-title").textContent = `${item.ref}  (id ${item.id})`;
   $("side-badges").replaceChildren(autoBadge(item), document.createTextNode(" "), stateBadge(item));
   const key = `${id}:${item.review ? item.review.id : 0}`;
   const cached = state.details[id];
   if (cached && cached.key === key) { fillDetails(cached.data); return; }
+  $("attributes").replaceChildren();
+  $("history").replaceChildren();
   detailsTimer = setTimeout(async () => {
     try {
       const data = await api(`/api/iteration/${id}`);
       state.details[id] = {key, data};
-      if (focused() && (focused().id === id || document.querySelector(`.tile[data-id="${id}"]:hover`))) fillDetails(data);
+      if (detailsFor === id) fillDetails(data);
     } catch (e) {
+      if (detailsFor !== id) return;
       $("attributes").replaceChildren();
       $("history").replaceChildren(el("li", "", `cannot read this iteration: ${e.message}`));
     }
