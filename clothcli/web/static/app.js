@@ -3,6 +3,8 @@
 "use strict";
 
 const TOKEN = new URLSearchParams(location.search).get("token") || "";
+// the page number lives in the URL (1-based), so a reload or a bookmark comes back to the same page
+const START_PAGE = Math.max(0, (parseInt(new URLSearchParams(location.search).get("page"), 10) || 1) - 1);
 const POLL_MS = 1500;
 const $ = (id) => document.getElementById(id);
 
@@ -154,6 +156,9 @@ async function loadPage(page, focus = 0) {
     state.counts = data.counts; state.focus = focus === "last" ? data.items.length - 1 : focus;
     state.lastReview = Math.max(state.lastReview, data.last_review_id);
     $("selection").textContent = `${data.selection} · reviewing as ${data.author}`;
+    const url = new URL(location.href);
+    url.searchParams.set("page", String(data.page + 1));
+    history.replaceState(null, "", url);
     renderGrid();
     renderCounts();
     status(`${data.total} iterations, ${data.per_page} per page · ? for keys`);
@@ -388,4 +393,4 @@ $("help").addEventListener("click", closeOverlays);
 $("note-input").addEventListener("change", keepNote);
 window.addEventListener("beforeunload", (e) => { if (state.busy) { e.preventDefault(); e.returnValue = ""; } });
 
-loadPage(0).then(() => setTimeout(poll, POLL_MS));
+loadPage(START_PAGE).then(() => setTimeout(poll, POLL_MS));
