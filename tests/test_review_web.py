@@ -262,3 +262,24 @@ def test_web_excludes_the_other_modes(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "--export and --web exclude each other" in capsys.readouterr().err
     assert run(["--data", str(tmp_path), "review", "--jobs", "2"]) != 0
     assert "--jobs applies to --web and --export" in capsys.readouterr().err
+
+
+def test_a_thumbnail_from_the_stored_max_contact_frame_is_the_one_from_all_frames(tmp_path: Path) -> None:
+    """Decoding only the frames shown (collection stored the max-contact index) draws the same picture."""
+    from factories import make_record
+
+    from clothcli.perception.contact import judge_contact
+    from clothcli.store.recording import write_iteration
+    from clothcli.viz.frames import thumbnail_rgb
+    from clothcli.web.render import thumbnail_frames
+
+    rec = make_record(n_frames=20, height=60, width=80)
+    verdict = judge_contact(rec.frames_rgb, rec.background_rgb)
+    plain = write_iteration(tmp_path / "plain.h5", rec)
+    rec.attrs = {"max_contact_index": verdict.max_contact_index}
+    stored = write_iteration(tmp_path / "stored.h5", rec)
+    expected = thumbnail_rgb(rec.frames_rgb, rec.background_rgb, verdict.max_contact_index)
+    for path in (plain, stored):
+        frames, background, index = thumbnail_frames(str(path))
+        assert index == verdict.max_contact_index
+        np.testing.assert_array_equal(thumbnail_rgb(frames, background, index), expected)

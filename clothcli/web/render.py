@@ -49,16 +49,61 @@ def warm() -> int:
 
 def render_thumbnail(recording: str, out: str) -> str:
     """The grid picture of one iteration (JPEG) at `out`, unless it is there already."""
-    from clothcli.perception.contact import judge_contact
-    from clothcli.store.recording import read_iteration
     from clothcli.viz.frames import encode_jpeg, thumbnail_rgb
 
     if not Path(out).exists():
-        rec = read_iteration(recording)
-        verdict = judge_contact(rec.frames_rgb, rec.background_rgb)
-        image = thumbnail_rgb(rec.frames_rgb, rec.background_rgb, verdict.max_contact_index)
-        write_atomic(Path(out), encode_jpeg(image))
+        frames, background, max_contact = thumbnail_frames(recording)
+        write_atomic(Path(out), encode_jpeg(thumbnail_rgb(frames, background, max_contact)))
     return out
+
+
+def thumbnail_frames(recording: str) -> tuple[Any, Any, int]:
+    """(frames, background, max-contact index) for the thumbnail, decoding as few frames as it can.
+
+    The collection stored the max-contact frame of its contact verdict (`x_max_contact_index`): then only
+    the frames the thumbnail shows are decoded (a few of ~25), the slow part of drawing one. Otherwise
+    (imported or older files) every frame is read and judged, as `show` does.
+    """
+    import numpy as np
+
+    from clothcli.errors import RecordingError
+    from clothcli.perception.contact import judge_contact
+    from clothcli.store.recording import open_iteration, read_iteration
+    from clothcli.viz.frames import STRIP_FRAMES, sample_frame_indices
+
+    try:
+        with open_iteration(recording) as h5:
+            stored = h5.attrs.get("x_max_contact_index")
+            frames_ds = h5["gelsight/frames"]
+            n = int(frames_ds.shape[0])
+            if stored is not None and 0 <= int(stored) < n:
+                index = int(stored)
+                shown = sorted(set(sample_frame_indices(n, STRIP_FRAMES, index)) | {index})
+                frames = np.zeros(frames_ds.shape, np.uint8)  # only the shown ones are decoded
+                for i in shown:
+                    frames[i] = _frame(frames_ds, i)
+                return frames, h5["gelsight/background"][()], index
+    except (KeyError, OSError, ValueError, RuntimeError) as exc:
+        raise RecordingError(f"{recording}: damaged recording ({exc})") from None
+    rec = read_iteration(recording)
+    return rec.frames_rgb, rec.background_rgb, judge_contact(rec.frames_rgb, rec.background_rgb).max_contact_index
+
+
+def _frame(frames_ds: Any, index: int) -> Any:
+    """One frame: its deflate chunk inflated by ISA-L (about twice h5py's zlib), else through h5py."""
+    import numpy as np
+
+    try:
+        from isal import isal_zlib
+    except ImportError:  # pragma: no cover - isal is a dependency
+        return frames_ds[index]
+    one_chunk = frames_ds.chunks == (1, *frames_ds.shape[1:])
+    if not one_chunk or frames_ds.compression != "gzip" or frames_ds.shuffle or frames_ds.fletcher32:
+        return frames_ds[index]
+    mask, raw = frames_ds.id.read_direct_chunk((index, 0, 0, 0))
+    if mask != 0:  # the filter was skipped for this chunk: let HDF5 decode it
+        return frames_ds[index]
+    return np.frombuffer(isal_zlib.decompress(raw), np.uint8).reshape(frames_ds.shape[1:])
 
 
 def render_sheet(recording: str, row: IterationRow, history: list[dict[str, Any]], out: str) -> str:
