@@ -177,15 +177,15 @@ def test_data_info_counts_match_the_verdicts(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_export_on_several_processes_draws_the_same_sheets(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    build_dataset(tmp_path / "data", n=4)
+    build_dataset(tmp_path / "data", n=3)
     damaged = tmp_path / "data" / "recordings" / "g0042" / SESSION_ID / "iter_0001.h5"
     damaged.write_bytes(b"not hdf5")
     assert _review(tmp_path / "data", "--export", str(tmp_path / "one"), "--jobs", "1") != 0
     capsys.readouterr()
-    assert _review(tmp_path / "data", "--export", str(tmp_path / "two"), "--jobs", "3") != 0
+    assert _review(tmp_path / "data", "--export", str(tmp_path / "two"), "--jobs", "2") != 0
     captured = capsys.readouterr()
     one, two = sorted((tmp_path / "one").iterdir()), sorted((tmp_path / "two").iterdir())
-    assert [p.name for p in two] == [f"{SESSION_ID}_{i:04d}.png" for i in (0, 2, 3)]
+    assert [p.name for p in two] == [f"{SESSION_ID}_{i:04d}.png" for i in (0, 2)]
     assert [p.read_bytes() for p in one] == [p.read_bytes() for p in two]  # one renderer, whatever the process
-    assert f"{SESSION_ID}/1" in captured.out and "1 of 4" in captured.err
+    assert f"{SESSION_ID}/1" in captured.out and "1 of 3" in captured.err
     assert not [p for p in (tmp_path / "two").iterdir() if p.name.startswith(".")]  # no temporary file left

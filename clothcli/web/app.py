@@ -52,6 +52,7 @@ class ReviewSite:
     pool: Executor = field(init=False)
     catalog: Catalog = field(init=False)
     inflight: dict[str, asyncio.Future] = field(default_factory=dict)
+    prefetching: set[asyncio.Task] = field(default_factory=set)  # held so the loop does not drop them
 
     def __post_init__(self) -> None:
         self.db = ThreadPoolExecutor(max_workers=1, thread_name_prefix="review-catalog")
@@ -156,7 +157,9 @@ class ReviewSite:
         """Start the pictures of this page and the next (in that order): paging on finds them drawn."""
         for p in (page, page + 1):
             for iteration_id in self.page_ids(p) if 0 <= p < self.pages else []:
-                asyncio.ensure_future(_quietly(self.thumbnail(iteration_id)))
+                task = asyncio.ensure_future(_quietly(self.thumbnail(iteration_id)))
+                self.prefetching.add(task)
+                task.add_done_callback(self.prefetching.discard)
 
 
 def _cache_name(path: Path, kind: str, extra: str = "") -> str:
