@@ -283,3 +283,52 @@ def test_a_thumbnail_from_the_stored_max_contact_frame_is_the_one_from_all_frame
         frames, background, index = thumbnail_frames(str(path))
         assert index == verdict.max_contact_index
         np.testing.assert_array_equal(thumbnail_rgb(frames, background, index), expected)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":\t", 1) for line in status.read_text().splitlines() if ":\t" in line)
+        except OSError:
+            continue
+        if fields.get("PPid", "").strip() == str(pid):
+            out.append(int(status.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/status").read_text().find("State:\tZ") < 0
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGKILL])
+def test_stopping_the_command_ends_its_drawing_processes(tmp_path: Path, stop: signal.Signals) -> None:
+    root = tmp_path / "data"
+    build_dataset(root, n=1)
+    proc = subprocess.Popen([*CLOTHCLI, "--data", str(root), "review", "--web", "--port", "0", "--jobs", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "COLUMNS": "300"})
+    try:
+        while "http://" not in proc.stdout.readline():
+            assert proc.poll() is None, proc.stderr.read()
+        workers = _wait_for(lambda: [p for p in _children(proc.pid) if _alive(p)], 2)
+    finally:
+        proc.send_signal(stop)
+        proc.communicate(timeout=60)
+    deadline = time.monotonic() + 20
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)], "drawing processes outlived the review server"
+
+
+def _wait_for(found, at_least: int, timeout_s: float = 30.0) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = found()
+        if len(value) >= at_least:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("the drawing processes did not start")

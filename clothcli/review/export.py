@@ -20,6 +20,26 @@ from clothcli.store.catalog import Catalog, IterationRow
 from clothcli.viz.sheet import render_contact_sheet
 
 
+def exit_with_parent(parent_pid: int) -> None:
+    """A worker process's initializer: exit when the process that started it is gone (killed, even by SIGKILL),
+    instead of waiting forever for work that cannot come."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
+def drawing_pool(jobs: int) -> ProcessPoolExecutor:
+    """Spawned worker processes (nothing inherited from the caller's threads) that end with their parent."""
+    return ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=get_context("spawn"),
+                               initializer=exit_with_parent, initargs=(os.getpid(),))
+
+
 def sheet_filename(session_id: str, iteration_index: int) -> str:
     return f"{session_id}_{iteration_index:04d}.png"
 
@@ -68,7 +88,7 @@ def export_sheets(catalog: Catalog, rows: list[IterationRow], out_dir: Path,
             if on_done is not None:
                 on_done(rows[pos])
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(rows)), mp_context=get_context("spawn")) as pool:
+        with drawing_pool(min(jobs, len(rows))) as pool:
             futures = {pool.submit(_draw_or_reason, *task): pos for pos, task in enumerate(tasks)}
             for future in as_completed(futures):
                 outcome[futures[future]] = future.result()

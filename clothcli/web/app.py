@@ -15,10 +15,9 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from importlib import resources
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from starlette.routing import Route
 
 from clothcli.errors import ClothError
 from clothcli.review import verdicts
+from clothcli.review.export import drawing_pool
 from clothcli.store.catalog import Catalog, IterationRow
 from clothcli.web import render
 from clothcli.web.security import TokenGate
@@ -58,7 +58,7 @@ class ReviewSite:
         self.db = ThreadPoolExecutor(max_workers=1, thread_name_prefix="review-catalog")
         self.catalog = self.db.submit(Catalog.open, self.root, False).result()
         self.queue_set = set(self.queue_ids)
-        self.pool = ProcessPoolExecutor(max_workers=max(1, self.jobs), mp_context=get_context("spawn"))
+        self.pool = drawing_pool(self.jobs)
         for _ in range(max(1, self.jobs)):
             self.pool.submit(render.warm)  # imports done before the first page asks for pictures
 

@@ -8,6 +8,7 @@ runs it in the background instead (tests, benchmarks).
 from __future__ import annotations
 
 import errno
+import signal
 import socket
 import threading
 from dataclasses import dataclass
@@ -18,6 +19,10 @@ import uvicorn
 from clothcli.errors import ClothError
 from clothcli.web.app import ReviewSite, build_app
 from clothcli.web.security import new_token
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def bind(host: str, port: int) -> socket.socket:
@@ -69,10 +74,17 @@ class ReviewServer:
         return f"{self.base_url}/?token={quote(self.token)}"
 
     def serve_forever(self) -> None:
-        """Serve on this thread until Ctrl-C (uvicorn handles the signal), then release everything."""
+        """Serve on this thread until Ctrl-C or SIGTERM, then release everything (the drawing processes too).
+
+        uvicorn shuts down gracefully on both and then re-raises the signal to the handler that was there
+        before it; for SIGTERM that is made a KeyboardInterrupt, so the `finally` below runs instead of the
+        default handler ending the process at once.
+        """
+        previous = signal.signal(signal.SIGTERM, _interrupt)
         try:
             self.server.run(sockets=[self.sock])
         finally:
+            signal.signal(signal.SIGTERM, previous)
             self.close()
 
     def start_thread(self) -> ReviewServer:
