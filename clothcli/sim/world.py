@@ -31,7 +31,7 @@ from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
 
 ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
 STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS, STREAM_RGB = range(1, 8)
-STREAM_READOUT, STREAM_GEL = 8, 9
+STREAM_READOUT, STREAM_GEL = 10, 11  # 8, 9 are left to the sensor drift of issue 12
 GEL_SMUDGE_PROBABILITY = 0.08  # default share of iterations with a deposit on the gel (`sim.gel_smudge_probability`)
 DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
 
