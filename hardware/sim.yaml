@@ -28,6 +28,7 @@ devices:
   gripper: {driver: sim}
   tactile:
     driver: sim
+    model: gelsight           # gelsight (the lab sensor of the paper's era) | gelsight_mini: its real calibration
     fps: 30.0
     width: 640
     height: 480
@@ -48,6 +49,11 @@ devices:
 sim:
   n_sensors: 5                # distinct simulated GelSight elastomers; one is chosen per session
   gripper_approach_speed_mm_s: 200.0  # fingers close quickly until they meet the cloth, then at close_speed_mm_s
+  drift:                      # the GelSight drifts between the background frame and the grasp (LED warm-up,
+    brightness: 10.0          # auto-exposure): drawn per iteration, uniform within ± these. levels, all channels
+    gain: 0.08                # relative (±8 %)
+    led: 8.0                  # levels, each channel (LED) on its own
+    vignetting: 0.05          # relative gain change at the corners
   faults:                     # per-iteration probabilities of injected faults (0 = off)
     gripper_timeout: 0.0
     gelsight_frame_drop: 0.0

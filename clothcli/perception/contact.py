@@ -33,6 +33,7 @@ SHIFT_TOLERANCE_PX = 2.0  # image shift between background and frame that is mea
 SUBPIXEL_TOLERANCE_PX = 0.25  # misalignment left after that (analysis pixels), tolerated next to edges
 PIXEL_THRESHOLD = 0.10  # relative intensity change (after the drift is removed) counted as "touched"
 AREA_THRESHOLD = 0.015  # touched share of the sensor that makes a frame a contact frame
+UNTOUCHED_SHARE = AREA_THRESHOLD / 3  # a first frame touched less than this carries the video's drift alone
 DEFAULT_PIXEL_THRESHOLD, DEFAULT_AREA_THRESHOLD = PIXEL_THRESHOLD, AREA_THRESHOLD  # names of version 1
 FIT_ITERATIONS = 4
 GAIN_GRID = 4  # control points per side of the smooth per-channel gain field
@@ -104,36 +105,47 @@ class Reference:
                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return moved.reshape(self.image.shape)
 
-    def model(self, background: np.ndarray, frame_blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-channel (h, w, c) gain field and (c,) offset that carry the background onto the frame's drift."""
+    def model(self, background: np.ndarray, frame_blocks: np.ndarray) -> DriftModel:
+        """The drift that carries the background onto the frame: a smooth gain field and an offset per channel."""
         fit_bg = _blocks(background, self.fit_factor)
         fit_frame = _blocks(frame_blocks, self.fit_factor)
         c = fit_bg.shape[2]
         coef, ok = _robust_fit(fit_bg.reshape(-1, c).T, fit_frame.reshape(-1, c).T, self.fit_terms)
         grid = coef[:, :-1].reshape(c, GAIN_GRID, GAIN_GRID)  # (c, control rows, control columns)
-        gains = np.einsum("yj,cji,xi->yxc", self.hat_rows, grid, self.hat_cols, optimize=True).astype(np.float32)
-        gains = gains.reshape(-1, c)
+        gains = np.einsum("yj,cji,xi->yxc", self.hat_rows, grid, self.hat_cols, optimize=True)
+        gains = gains.astype(np.float32).reshape(-1, c)
         plausible = ok & (gains.min(axis=0) >= GAIN_BOUNDS[0]) & (gains.max(axis=0) <= GAIN_BOUNDS[1])
         plausible &= np.abs(coef[:, -1]) <= OFFSET_BOUND_LEVELS
         gains[:, ~plausible] = 1.0  # not a drift this model knows: judge against the background as it is
         offsets = np.where(plausible, coef[:, -1], 0.0).astype(np.float32)
-        return gains.reshape(self.image.shape), offsets
+        return DriftModel(gains.reshape(self.image.shape), offsets)
 
-    def change(self, frame: np.ndarray) -> np.ndarray:
-        """Relative change of each analysis pixel once drift and shift are removed, max over the channels."""
+    def measure(self, frame: np.ndarray, base: DriftModel | None = None) -> tuple[np.ndarray, DriftModel]:
+        """(relative change of each analysis pixel once drift and shift are removed, max over the channels;
+        the drift model used: `base` where given, else the one fitted to this frame)."""
         f = _blocks(frame, self.factor)
         if f.shape != self.image.shape:
             raise ValueError(f"frame {np.asarray(frame).shape} does not match the background {self.shape_full}")
         background = self.aligned(self.shift(f))
-        gains, offsets = self.model(background, f)
-        expected = background * gains + offsets
+        drift = self.model(background, f) if base is None else base
+        expected = background * drift.gains + drift.offsets
         # less what a residual misalignment of SUBPIXEL_TOLERANCE_PX explains next to an edge or a marker
-        excess = np.abs(f - expected) - self.slack * gains
-        rel = (excess / (self.scale * gains)).max(axis=2)
-        return cv2.medianBlur(np.maximum(rel, 0.0).astype(np.float32), 3)
+        excess = np.abs(f - expected) - self.slack * drift.gains
+        rel = (excess / (self.scale * drift.gains)).max(axis=2)
+        return cv2.medianBlur(np.maximum(rel, 0.0).astype(np.float32), 3), drift
 
-    def score(self, frame: np.ndarray, pixel_threshold: float = PIXEL_THRESHOLD) -> float:
-        return float((self.change(frame) > pixel_threshold).mean())
+    def change(self, frame: np.ndarray, base: DriftModel | None = None) -> np.ndarray:
+        return self.measure(frame, base)[0]
+
+    def score(self, frame: np.ndarray, pixel_threshold: float = PIXEL_THRESHOLD,
+              base: DriftModel | None = None) -> float:
+        return float((self.change(frame, base) > pixel_threshold).mean())
+
+
+@dataclass(frozen=True)
+class DriftModel:
+    gains: np.ndarray  # (h, w, c) float32 on the analysis grid
+    offsets: np.ndarray  # (c,) float32, levels
 
 
 def _gradient(channel: np.ndarray) -> np.ndarray:
@@ -207,7 +219,14 @@ def judge_contact(frames: np.ndarray, background: np.ndarray, downscale: int | N
     if len(frames) == 0:
         return ContactVerdict(False, 0.0, -1, np.zeros(0, np.float32))
     reference = Reference(background, downscale)
-    scores = np.array([reference.score(f, pixel_threshold) for f in frames], dtype=np.float32)
+    # The closure's first frame has the drift of the whole grasp (a closure lasts a second or two); untouched, it
+    # shows that drift alone, so the later frames are judged with its drift model: a broad, smooth press cannot
+    # then pass for drift. A video that starts in contact has each frame's drift fitted on its own.
+    first_change, first_drift = reference.measure(frames[0])
+    first_score = float((first_change > pixel_threshold).mean())
+    base = first_drift if first_score < UNTOUCHED_SHARE else None
+    scores = np.array([first_score] + [reference.score(f, pixel_threshold, base) for f in frames[1:]],
+                      dtype=np.float32)
     best = float(scores.max())
     # latest frame among the (near-)maximal ones: the force keeps rising until the gripper stops
     index = int(np.flatnonzero(scores >= best - 1e-6)[-1])

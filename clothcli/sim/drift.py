@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from clothcli.errors import RigConfigError
+
 
 @dataclass(frozen=True)
 class Drift:
@@ -42,18 +44,20 @@ class DriftMagnitudes:
 
     @classmethod
     def from_config(cls, raw: dict | None) -> DriftMagnitudes:
-        raw = raw or {}
-        unknown = sorted(set(raw) - {"brightness", "gain", "led", "vignetting"})
+        raw = {} if raw is None else raw
+        unknown = sorted(set(raw) - {"brightness", "gain", "led", "vignetting"}) if isinstance(raw, dict) else []
+        if not isinstance(raw, dict):
+            raise RigConfigError("sim.drift must be a mapping (brightness, gain, led, vignetting)")
         if unknown:
-            raise ValueError(f"sim.drift: unknown keys {unknown} (brightness, gain, led, vignetting)")
+            raise RigConfigError(f"sim.drift: unknown keys {unknown} (brightness, gain, led, vignetting)")
         values = {}
         for key in ("brightness", "gain", "led", "vignetting"):
             value = raw.get(key, 0.0)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"sim.drift.{key}: expected a number >= 0, got {value!r}")
+                raise RigConfigError(f"sim.drift.{key}: expected a number >= 0, got {value!r}")
             values[key] = float(value)
         if values["gain"] >= 1.0 or values["vignetting"] >= 1.0:
-            raise ValueError("sim.drift: gain and vignetting are fractions below 1")
+            raise RigConfigError("sim.drift: gain and vignetting are fractions below 1 (0.08 is ±8 %)")
         return cls(**values)
 
     @property
@@ -69,12 +73,28 @@ def draw_drift(magnitudes: DriftMagnitudes, rng: np.random.Generator) -> Drift:
                  vignetting=float(u[5] * magnitudes.vignetting))
 
 
+class FrameDrift:
+    """One iteration's photometric drift made ready for many frames of one size (gain field precomputed)."""
+
+    def __init__(self, drift: Drift, shape: tuple[int, int]):
+        self.drift = drift
+        field = gain_field(shape, drift)
+        self.field_rgb = np.repeat(field[..., None], 3, axis=2)
+        self.offset = tuple(float(v) + drift.brightness for v in drift.led_rgb) + (0.0,)
+
+    def apply(self, frame_rgb: np.ndarray) -> np.ndarray:
+        """uint8 RGB frame with the drift drawn on (saturating)."""
+        lit = cv2.multiply(frame_rgb, self.field_rgb, dtype=cv2.CV_32F)
+        return cv2.add(lit, self.offset, dtype=cv2.CV_8U)
+
+
 def gain_field(shape: tuple[int, int], drift: Drift) -> np.ndarray:
     """(h, w) float32 multiplicative field: the global gain times the vignetting change (1 at the centre)."""
     h, w = shape
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    r2 = ((xx - (w - 1) / 2) / (w / 2)) ** 2 + ((yy - (h - 1) / 2) / (h / 2)) ** 2
-    return (drift.gain * (1.0 + drift.vignetting * r2 / 2.0)).astype(np.float32)  # r2 = 2 at the corners
+    x2 = ((np.arange(w, dtype=np.float32) - (w - 1) / 2) / (w / 2)) ** 2
+    y2 = ((np.arange(h, dtype=np.float32) - (h - 1) / 2) / (h / 2)) ** 2
+    r2 = y2[:, None] + x2[None, :]  # 2 at the corners
+    return (np.float32(drift.gain) * (1.0 + np.float32(drift.vignetting / 2.0) * r2)).astype(np.float32)
 
 
 def photometric_drift(image: np.ndarray, drift: Drift, field: np.ndarray | None = None) -> np.ndarray:
@@ -96,8 +116,8 @@ def apply_drift(image_rgb: np.ndarray, drift: Drift, rng: np.random.Generator | 
         image = photometric_drift(image, drift)
     if drift.noise_sigma:
         rng = rng if rng is not None else np.random.default_rng(0)
-        image = image + rng.normal(0.0, drift.noise_sigma, size=image.shape).astype(np.float32)
-    out = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+        image += rng.standard_normal(image.shape, dtype=np.float32) * np.float32(drift.noise_sigma)
+    out = np.clip(np.rint(image, out=image), 0, 255, out=image).astype(np.uint8)
     if drift.jpeg_quality is not None:
         ok, buf = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR),
                                [cv2.IMWRITE_JPEG_QUALITY, int(drift.jpeg_quality)])

@@ -1,91 +1,195 @@
-"""Fidelity to the real sensor: render the calibration's 48 ball presses and compare them with the real frames.
+"""Fidelity to the real sensor: render each real ball press of a taxim pack and compare it with the real frame.
 
-The calibration pack holds real GelSight frames of a 4 mm ball pressed at 48 places, with the annotated
-contact centre and radius. We render each press from its annotated geometry alone, then recover the
-contact circle from our image and from the real one with the same detector, and measure the intensity
-error inside the contact.
+Each pack (`taxim_packs.py`) holds real frames of a ball pressed into the gel, with the annotated contact
+centre and radius. `render_press(sensor, i)` renders press i from that annotation alone: the ball is pressed
+until the gel, solved as an elastic layer (`gel.py`), touches it over the annotated radius; the sensor's
+calibration turns the gel surface into colour. The comparison uses the issue's plain detector on both
+frames: |frame - f0| summed over RGB above a threshold (60 and 30 levels), largest blob, its area-equivalent
+radius; plus the mean change per colour channel inside the annotated contact, and the mean absolute error
+in the ring r..2r around it against that of drawing nothing (f0).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from clothcli.sim.gelsight import FULL_WIDTH, OpticalModel, taxim_calib_dir
+from clothcli.sim.gelsight import FULL_HEIGHT, FULL_WIDTH, OpticalModel, load_calibration
+from clothcli.sim.taxim_packs import BallPresses, load_ball_presses
 
-BALL_RADIUS_MM = 2.0  # the calibration ball (4 mm diameter)
-DIFF_THRESHOLD = 20.0  # intensity levels that count as changed (above the real sensor's shadow halo)
-
-
-@dataclass(frozen=True)
-class BallPresses:
-    frames_rgb: np.ndarray  # (n, 480, 640, 3) uint8, real
-    background_rgb: np.ndarray  # (480, 640, 3) uint8, real f0
-    centres_px: np.ndarray  # (n, 2) x, y at 640x480
-    radii_px: np.ndarray  # (n,)
+# The calibration ball of each pack, mm. GelSight: Taxim's 4 mm ball; the slopes the calibration reads in its
+# 48 presses follow a sphere of 67 ± 1 px = 2.0 mm at 0.0295 mm/px (README). Mini: the pack does not say;
+# the radius is fitted to its presses under its own calibration (README, "Fidelity").
+BALL_RADIUS_MM = {"gelsight": 2.0, "gelsight_mini": 2.8}
+BLOB_THRESHOLDS = (60.0, 30.0)  # |frame - f0| summed over RGB, levels: the issue's plain detector
+CONTACT_SEARCH_STEPS = 30  # most steps of the press-depth search (it usually needs 5 to 10)
+RADIUS_TOLERANCE_PX = 0.1  # the rendered contact's radius matches the annotation to this (640-px units)
 
 
-def load_ball_presses() -> BallPresses | None:
-    folder = taxim_calib_dir()
-    if folder is None:
-        return None
-    with np.load(folder / "dataPack.npz") as pack:
-        return BallPresses(pack["imgs"][..., ::-1].copy(), pack["f0"][..., ::-1].copy(),
-                           pack["touch_center"].astype(np.float64), pack["touch_radius"].astype(np.float64))
+@lru_cache(maxsize=2)
+def _optics(sensor: str) -> OpticalModel:
+    return OpticalModel(load_calibration(sensor), FULL_WIDTH, FULL_HEIGHT)
 
 
-def ball_indentation(optics: OpticalModel, centre_px: np.ndarray, radius_px: float) -> np.ndarray:
-    """The ball pressed until its contact circle has the annotated radius (full-resolution pixels in)."""
+def distance_mm(optics: OpticalModel, centre_px: np.ndarray) -> np.ndarray:
+    """(h, w) float32 distance of each render pixel from `centre_px` (640x480 pixels), mm."""
     scale = optics.width / FULL_WIDTH
-    yy, xx = np.mgrid[0:optics.height, 0:optics.width].astype(np.float32)
-    rho_mm = np.hypot(xx - centre_px[0] * scale, yy - centre_px[1] * scale) * optics.mm_per_px
-    r_mm = min(radius_px * optics.calibration.pixmm, BALL_RADIUS_MM * 0.999)
-    depth_mm = BALL_RADIUS_MM - math.sqrt(BALL_RADIUS_MM**2 - r_mm**2)
-    sag = BALL_RADIUS_MM - np.sqrt(np.maximum(BALL_RADIUS_MM**2 - rho_mm**2, 0.0))
-    return np.maximum(depth_mm - sag, 0.0).astype(np.float32)
+    dx = (np.arange(optics.width, dtype=np.float32) - np.float32(centre_px[0] * scale)) ** 2
+    dy = (np.arange(optics.height, dtype=np.float32) - np.float32(centre_px[1] * scale)) ** 2
+    return np.sqrt(dy[:, None] + dx[None, :]) * np.float32(optics.mm_per_px)
 
 
-def contact_circle(frame_rgb: np.ndarray, background_rgb: np.ndarray) -> tuple[float, float, float]:
-    """(x, y, radius) in the frame's pixels of the largest changed blob, by area-equivalent radius."""
-    diff = np.abs(frame_rgb.astype(np.float32) - background_rgb.astype(np.float32)).mean(axis=2)
-    diff = cv2.GaussianBlur(diff, (0, 0), 2.0)
-    mask = (diff > DIFF_THRESHOLD).astype(np.uint8)
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask)
+def ball_penetration(rho_mm: np.ndarray, radius_mm: float, depth_mm: float) -> np.ndarray:
+    """How deep a ball of `radius_mm` pressed `depth_mm` into the gel reaches below its undeformed surface,
+    at distances `rho_mm` from its axis."""
+    sag = radius_mm - np.sqrt(np.maximum(radius_mm**2 - rho_mm**2, 0.0))
+    return np.where(rho_mm < radius_mm, np.maximum(depth_mm - sag, 0.0), 0.0).astype(np.float32)
+
+
+def contact_radius_px(optics: OpticalModel, penetration_mm: np.ndarray) -> tuple[float, np.ndarray]:
+    """(area-equivalent radius of the region where the gel touches the object, 640-px units; the gel surface)."""
+    surface = optics.gel_surface(penetration_mm)
+    touching = (penetration_mm > 0.0) & (penetration_mm >= surface - 1e-6)
+    return math.sqrt(float(touching.sum()) / math.pi) * FULL_WIDTH / optics.width, surface
+
+
+def press_depth_for_radius(optics: OpticalModel, centre_px: np.ndarray, radius_px: float,
+                           ball_radius_mm: float) -> float:
+    """The press depth (mm) at which the modelled contact reaches `radius_px`: the contact grows with the
+    depth, so a bracketed root search (Illinois' regula falsi) finds it to RADIUS_TOLERANCE_PX."""
+    rho_mm = distance_mm(optics, centre_px)
+
+    def miss(depth: float) -> float:
+        reached, _ = contact_radius_px(optics, ball_penetration(rho_mm, ball_radius_mm, depth))
+        return reached - radius_px
+
+    lo, hi = 0.0, 2.0 * ball_radius_mm
+    f_lo, f_hi = -radius_px, miss(hi)
+    if f_hi <= 0.0:  # the annotation is wider than the ball can touch: press it as deep as it goes
+        return hi
+    side = 0
+    for _ in range(CONTACT_SEARCH_STEPS):
+        depth = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        f = miss(depth)
+        if abs(f) <= RADIUS_TOLERANCE_PX:
+            return depth
+        if f > 0.0:
+            hi, f_hi = depth, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+        else:
+            lo, f_lo = depth, f
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+    return depth
+
+
+def render_press_surface(sensor: str, i: int) -> tuple[np.ndarray, float]:
+    """(gel surface (480, 640) mm, press depth mm) of press i of `sensor`'s pack, from its annotation."""
+    presses = _presses(sensor)
+    optics = _optics(sensor)
+    radius_mm = BALL_RADIUS_MM[sensor]
+    depth = press_depth_for_radius(optics, presses.centres_px[i], float(presses.radii_px[i]), radius_mm)
+    penetration = ball_penetration(distance_mm(optics, presses.centres_px[i]), radius_mm, depth)
+    _, surface = contact_radius_px(optics, penetration)
+    return surface, depth
+
+
+def render_press(sensor: str, i: int) -> np.ndarray:
+    """The uint8 RGB frame (480, 640, 3) of press i of the taxim pack `sensor` ("gelsight" or "gelsight_mini"),
+    rendered from its annotated centre and radius on that sensor's calibration (no noise, no markers)."""
+    surface, _ = render_press_surface(sensor, i)
+    optics = _optics(sensor)
+    change = optics.intensity_change_of_surface(surface)
+    return np.clip(np.rint(optics.background_rgb + change), 0, 255).astype(np.uint8)
+
+
+def _presses(sensor: str) -> BallPresses:
+    presses = load_ball_presses(sensor)
+    if presses is None:
+        raise FileNotFoundError("the taxim package's calibration data is not installed (pip install taxim)")
+    return presses
+
+
+def blob_radius_px(frame_rgb: np.ndarray, background_rgb: np.ndarray, threshold: float) -> float:
+    """The issue's plain detector: area-equivalent radius of the largest blob of sum_RGB |frame - f0| > threshold."""
+    diff = np.abs(frame_rgb.astype(np.int16) - background_rgb.astype(np.int16)).sum(axis=2)
+    n, _, stats, _ = cv2.connectedComponentsWithStats((diff > threshold).astype(np.uint8))
     if n <= 1:
-        return math.nan, math.nan, 0.0
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    area = float(stats[best, cv2.CC_STAT_AREA])
-    return float(centroids[best, 0]), float(centroids[best, 1]), math.sqrt(area / math.pi)
+        return 0.0
+    return math.sqrt(float(stats[1:, cv2.CC_STAT_AREA].max()) / math.pi)
 
 
 @dataclass(frozen=True)
 class PressComparison:
-    centre_error_px: float  # between the circles recovered from ours and from the real frame
-    radius_error_px: float
-    intensity_mae: float  # mean |ours - real| over the annotated contact disc, levels 0..255
-    real_signal: float  # mean |real - f0| over the same disc: the scale the error compares to
+    blob_radius_px: tuple[tuple[float, float], ...]  # per threshold: (rendered, real)
+    change_rgb: tuple[np.ndarray, np.ndarray]  # mean |frame - f0| per channel inside the annotated contact
+    signed_change_rgb: tuple[np.ndarray, np.ndarray]  # mean (frame - f0) per channel there
+    ring_mae: float  # mean |rendered - real| over r < ρ <= 2r, all channels
+    ring_mae_nothing: float  # the same for f0 in place of the rendering
 
 
-def compare_press(optics: OpticalModel, presses: BallPresses, i: int) -> tuple[PressComparison, np.ndarray]:
-    """Render press i at the optics' resolution; compare at that resolution (pixels scaled to 640 wide)."""
-    size = (optics.width, optics.height)
-    scale = optics.width / FULL_WIDTH
-    real = cv2.resize(presses.frames_rgb[i], size, interpolation=cv2.INTER_AREA).astype(np.float32)
-    background = cv2.resize(presses.background_rgb, size, interpolation=cv2.INTER_AREA).astype(np.float32)
-    change, _ = optics.intensity_change(ball_indentation(optics, presses.centres_px[i], presses.radii_px[i]))
-    ours = np.clip(background + change, 0, 255)
-    xo, yo, ro = contact_circle(ours, background)
-    xr, yr, rr = contact_circle(real, background)
-    yy, xx = np.mgrid[0:optics.height, 0:optics.width]
-    cx, cy = presses.centres_px[i] * scale
-    disc = np.hypot(xx - cx, yy - cy) <= presses.radii_px[i] * scale
-    comp = PressComparison(
-        centre_error_px=math.hypot(xo - xr, yo - yr) / scale,
-        radius_error_px=abs(ro - rr) / scale,
-        intensity_mae=float(np.abs(ours - real)[disc].mean()),
-        real_signal=float(np.abs(real - background)[disc].mean()),
+def compare_press(sensor: str, i: int) -> tuple[PressComparison, np.ndarray]:
+    presses = _presses(sensor)
+    ours = render_press(sensor, i)
+    real, f0 = presses.frames_rgb[i], presses.background_rgb
+    rho = distance_mm(_optics(sensor), presses.centres_px[i]) / np.float32(_optics(sensor).mm_per_px)
+    r = presses.radii_px[i]
+    disc, ring = rho <= r, (rho > r) & (rho <= 2 * r)
+    o, re, b = (x.astype(np.float32) for x in (ours, real, f0))
+    comparison = PressComparison(
+        blob_radius_px=tuple((blob_radius_px(ours, f0, t), blob_radius_px(real, f0, t)) for t in BLOB_THRESHOLDS),
+        change_rgb=(np.abs(o - b)[disc].mean(axis=0), np.abs(re - b)[disc].mean(axis=0)),
+        signed_change_rgb=((o - b)[disc].mean(axis=0), (re - b)[disc].mean(axis=0)),
+        ring_mae=float(np.abs(o - re)[ring].mean()),
+        ring_mae_nothing=float(np.abs(b - re)[ring].mean()),
     )
-    return comp, ours.astype(np.uint8)
+    return comparison, ours
+
+
+@dataclass(frozen=True)
+class FidelityFigures:
+    sensor: str
+    presses: int
+    radius_error: tuple[float, ...]  # per threshold: median over presses of rendered / real blob radius - 1
+    change_error_rgb: np.ndarray  # per channel: mean rendered |change| / mean real |change| - 1, inside the contact
+    signed_change_rgb: tuple[np.ndarray, np.ndarray]  # mean signed change per channel (rendered, real)
+    ring_mae: float  # mean over presses
+    ring_mae_nothing: float
+
+    @property
+    def ring_ratio(self) -> float:
+        return self.ring_mae / self.ring_mae_nothing
+
+    def lines(self) -> list[str]:
+        radius = ", ".join(f"at {t:g}: {e:+.1%}" for t, e in zip(BLOB_THRESHOLDS, self.radius_error, strict=True))
+        change = ", ".join(f"{c} {e:+.1%}" for c, e in zip("RGB", self.change_error_rgb, strict=True))
+        ours, real = self.signed_change_rgb
+        signed = ", ".join(f"{c} {a:+.1f} vs {b:+.1f}" for c, a, b in zip("RGB", ours, real, strict=True))
+        return [f"{self.sensor}, {self.presses} real presses at 640x480:",
+                f"  blob radius, median rendered/real - 1: {radius} (goal within ±5 %)",
+                f"  mean |change| inside the contact, rendered/real - 1: {change} (goal within ±15 %)",
+                f"  mean signed change inside the contact, rendered vs real: {signed}",
+                f"  ring r..2r MAE {self.ring_mae:.2f} vs drawing nothing {self.ring_mae_nothing:.2f}: "
+                f"{self.ring_ratio:.2f} (goal <= 0.50)"]
+
+
+def fidelity_figures(sensor: str, indices: range | list[int] | None = None) -> FidelityFigures:
+    presses = _presses(sensor)
+    indices = range(len(presses)) if indices is None else indices
+    results = [compare_press(sensor, i)[0] for i in indices]
+    radius_error = tuple(float(np.median([r.blob_radius_px[k][0] / max(r.blob_radius_px[k][1], 1e-9) for r in results]))
+                         - 1.0 for k in range(len(BLOB_THRESHOLDS)))
+    ours = np.mean([r.change_rgb[0] for r in results], axis=0)
+    real = np.mean([r.change_rgb[1] for r in results], axis=0)
+    signed = (np.mean([r.signed_change_rgb[0] for r in results], axis=0),
+              np.mean([r.signed_change_rgb[1] for r in results], axis=0))
+    return FidelityFigures(sensor, len(results), radius_error, ours / real - 1.0, signed,
+                           float(np.mean([r.ring_mae for r in results])),
+                           float(np.mean([r.ring_mae_nothing for r in results])))

@@ -1,19 +1,20 @@
-"""GelSight image formation: elastomer indentation (mm) → RGB change, from the real Taxim calibration.
+"""GelSight image formation: object penetration (mm) → gel surface → RGB change, from a real Taxim calibration.
 
-Calibration data (the files shipped in the `taxim` package, loaded here; the renderer is our own):
+Calibration data (the files shipped in the `taxim` package, loaded here; the renderer is our own), one folder
+per sensor (`SENSORS`: the lab GelSight of the paper's era, and the GelSight Mini):
 - polycalib.npz: for each (slope-angle bin, slope-direction bin) a quadratic polynomial in the pixel position
   per colour channel, giving the intensity change caused by a surface of that normal at that pixel;
-- dataPack.npz: the real no-contact frame f0 (and 48 ball presses, used by the fidelity test);
-- gelmap.npy: the elastomer's dome (pixels of height), params.json: mm per pixel.
+- dataPack.npz: the real no-contact frame f0 (and the real ball presses, used by the fidelity check);
+- gelmap.npy: the elastomer's dome (pixels of height).
 Where the files are absent an analytic three-light Lambertian model stands in.
 
-The elastomer is soft: outside the contact it relaxes smoothly, which we model by taking the larger of the
-contact indentation and a pyramid-blurred copy of it (the blur stands for the gel's spreading).
+The gel is an elastic layer: around what presses into it the surface is pulled down too, so the contact edge
+and the slope just outside it come from the contact mechanics in `gel.py` (each sensor's gel has its own
+screening length), not from the object's outline alone.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -22,20 +23,41 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from clothcli.sim.gel import GelLayer
+
 FULL_WIDTH, FULL_HEIGHT = 640, 480
-DEFAULT_PIXMM = 0.0295  # mm per pixel of the real sensor at 640x480
-GEL_SPREAD_SIGMAS_REL = (0.006, 0.015)  # gel relaxation blur, fraction of the image width
-GEL_SPREAD_KEEP = (0.8, 0.5)  # how much of the indentation each blur level keeps
-GEL_SPREAD_STEP = 4  # the relaxation is blurred at 1/4 of the resolution
 
 
-def taxim_calib_dir() -> Path | None:
-    try:
-        import taxim.calibration as calibration
-    except ImportError:
-        return None
-    path = Path(calibration.CALIB_GELSIGHT)
-    return path if (path / "polycalib.npz").exists() and (path / "dataPack.npz").exists() else None
+@dataclass(frozen=True)
+class SensorModel:
+    """What the calibration folder does not say about a sensor, with where each figure comes from."""
+
+    name: str
+    pixmm: float  # mm per pixel at 640x480
+    screening_mm: float  # the gel layer's screening length (gel.py), fitted on the pack's presses (README)
+
+
+SENSORS: dict[str, SensorModel] = {
+    # 0.0295 mm/px: taxim's params.json for this sensor; it also fits the 48 presses of its 4 mm ball (README)
+    "gelsight": SensorModel("gelsight", 0.0295, 1.62),
+    # 0.0634 mm/px at 320x240 in GelSight's own SDK configuration for the Mini (gs_sdk): 0.0317 at 640x480;
+    # taxim's params.json for the Mini repeats the lab sensor's 0.0295
+    "gelsight_mini": SensorModel("gelsight_mini", 0.0317, 0.6),
+}
+DEFAULT_SENSOR = "gelsight"
+DEFAULT_PIXMM = SENSORS[DEFAULT_SENSOR].pixmm
+
+
+def sensor_model(sensor: str) -> SensorModel:
+    if sensor not in SENSORS:
+        raise ValueError(f"unknown GelSight model {sensor!r}; expected one of {', '.join(SENSORS)}")
+    return SENSORS[sensor]
+
+
+def taxim_calib_dir(sensor: str = DEFAULT_SENSOR) -> Path | None:
+    from clothcli.sim.taxim_packs import calib_dir
+
+    return calib_dir(sensor)
 
 
 @dataclass(frozen=True)
@@ -46,30 +68,30 @@ class Calibration:
     pixmm: float
     poly: np.ndarray | None  # (bins*bins, 6, 3) float32, RGB, or None for the analytic model
     bins: int
+    sensor: str = DEFAULT_SENSOR
+    screening_mm: float = SENSORS[DEFAULT_SENSOR].screening_mm
 
 
 @lru_cache(maxsize=4)
-def load_calibration(path: str | None = "auto") -> Calibration:
-    """The real calibration from `path` (default: the installed taxim package), else the analytic model."""
-    folder = taxim_calib_dir() if path == "auto" else (Path(path) if path else None)
-    if folder is None or not (folder / "polycalib.npz").exists():
-        return analytic_calibration()
+def load_calibration(sensor: str = DEFAULT_SENSOR) -> Calibration:
+    """`sensor`'s real calibration from the installed taxim package, else the analytic model."""
+    model = sensor_model(sensor)
+    folder = taxim_calib_dir(sensor)
+    if folder is None:
+        return analytic_calibration(model)
     poly = np.load(folder / "polycalib.npz")
     bins = int(poly["bins"])
     # the file's channel names are swapped with respect to RGB (its frames are stored BGR)
     table = np.stack([poly["grad_b"], poly["grad_g"], poly["grad_r"]], axis=-1).astype(np.float32)
     with np.load(folder / "dataPack.npz", allow_pickle=False) as pack:
         f0_rgb = pack["f0"][..., ::-1].astype(np.float32)
-    pixmm = DEFAULT_PIXMM
-    params_path = folder / "params.json"
-    if params_path.exists():
-        pixmm = float(json.loads(params_path.read_text())["sensor"]["pixmm"])
     dome_px = np.load(folder / "gelmap.npy").astype(np.float32)
-    dome_mm = (dome_px - dome_px.max()) * pixmm
-    return Calibration("taxim", f0_rgb, dome_mm.astype(np.float32), pixmm, table.reshape(bins * bins, 6, 3), bins)
+    dome_mm = (dome_px - dome_px.max()) * model.pixmm
+    return Calibration("taxim", f0_rgb, dome_mm.astype(np.float32), model.pixmm, table.reshape(bins * bins, 6, 3),
+                       bins, model.name, model.screening_mm)
 
 
-def analytic_calibration() -> Calibration:
+def analytic_calibration(model: SensorModel = SENSORS[DEFAULT_SENSOR]) -> Calibration:
     """Fallback optics: a smooth LED-lit background and a dome of the real sensor's size."""
     yy, xx = np.mgrid[0:FULL_HEIGHT, 0:FULL_WIDTH].astype(np.float32)
     u, v = (xx - FULL_WIDTH / 2) / FULL_WIDTH, (yy - FULL_HEIGHT / 2) / FULL_HEIGHT
@@ -77,7 +99,7 @@ def analytic_calibration() -> Calibration:
     vignette = 1.0 - 0.35 * (u**2 + v**2)
     dome_mm = -1.4 * (u**2 + v**2) * 2.0
     return Calibration("analytic", (base * vignette[..., None]).astype(np.float32), dome_mm.astype(np.float32),
-                       DEFAULT_PIXMM, None, 0)
+                       model.pixmm, None, 0, model.name, model.screening_mm)
 
 
 # three coloured LEDs at 120° around the sensor, 30° elevation (GelSight's R, G, B side lights)
@@ -119,7 +141,7 @@ class OpticalModel:
         self.mag_step = 0.5 * math.pi / (self.bins - 1)
         self.dir_step = 2.0 * math.pi / (self.bins - 1)
         self.flat_bin = int(math.floor(math.pi / self.dir_step))  # zero slope: magnitude 0, direction 0
-        self._spread_sigmas = tuple(max(r * self.width / GEL_SPREAD_STEP, 0.5) for r in GEL_SPREAD_SIGMAS_REL)
+        self.gel = GelLayer(self.height, self.width, self.mm_per_px, calibration.screening_mm)
         self.slope_lut = self._slope_lut()
         self.tile_offset, self.tile_centres = self._tiles()
         self._tables: dict[tuple[float, float, float], np.ndarray] = {}
@@ -179,15 +201,8 @@ class OpticalModel:
 
     # ---- per frame ---------------------------------------------------------------------------------
     def gel_surface(self, indentation_mm: np.ndarray) -> np.ndarray:
-        """The elastomer's displacement: the contact indentation plus its smooth relaxation around it."""
-        h, w = indentation_mm.shape
-        s = GEL_SPREAD_STEP  # blur at a quarter of the resolution: the relaxation is smooth
-        small = cv2.resize(indentation_mm, (max(w // s, 1), max(h // s, 1)), interpolation=cv2.INTER_AREA)
-        relaxed = None
-        for sigma, keep in zip(self._spread_sigmas, GEL_SPREAD_KEEP, strict=True):
-            small = cv2.GaussianBlur(small, (0, 0), sigma)
-            relaxed = keep * small if relaxed is None else np.maximum(relaxed, keep * small)
-        return np.maximum(indentation_mm, cv2.resize(relaxed, (w, h), interpolation=cv2.INTER_LINEAR))
+        """The elastomer's displacement for an object's penetration: the contact solution of `gel.py`."""
+        return self.gel.surface(indentation_mm)
 
     def slopes(self, surface_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Surface slope (dimensionless) along image rows and columns, central differences."""
@@ -239,11 +254,15 @@ class OpticalModel:
     def intensity_change(self, indentation_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(h, w, 3) float32 intensity change (0..255 units) that the indentation causes, and the gel surface."""
         surface = self.gel_surface(indentation_mm.astype(np.float32, copy=False))
+        return self.intensity_change_of_surface(surface), surface
+
+    def intensity_change_of_surface(self, surface_mm: np.ndarray) -> np.ndarray:
+        """(h, w, 3) float32 intensity change of a gel surface (its displacement, mm)."""
         out = np.zeros((self.height, self.width, 3), np.float32)
-        rows = self.active_rows(surface)
+        rows = self.active_rows(surface_mm)
         if rows[1] > rows[0]:
-            out[rows[0]:rows[1]] = self.packed_change(surface, rows, self.colour_table())[..., :3]
-        return out, surface
+            out[rows[0]:rows[1]] = self.packed_change(surface_mm, rows, self.colour_table())[..., :3]
+        return out
 
     def intensity_change_exact(self, indentation_mm: np.ndarray) -> np.ndarray:
         """The same change from the per-pixel polynomial (slow; for checking the tables)."""

@@ -33,7 +33,15 @@ class SensorSpec:
 
     @property
     def sensor_id(self) -> str:
-        return f"sim-gs-{self.index}"
+        return sensor_id("gelsight", self.index)
+
+
+SENSOR_ID_PREFIX = {"gelsight": "sim-gs", "gelsight_mini": "sim-gsmini"}
+
+
+def sensor_id(model: str, index: int) -> str:
+    """The id of simulated elastomer `index` on the `model` sensor (GelSight: sim-gs-N, as before)."""
+    return f"{SENSOR_ID_PREFIX[model]}-{index}"
 
 
 def sensor_spec(index: int) -> SensorSpec:

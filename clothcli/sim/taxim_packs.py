@@ -73,12 +73,14 @@ def far_field(presses: BallPresses, i: int) -> np.ndarray:
     that it adds no edge of its own to that drift.
     """
     h, w = presses.background_rgb.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    rho = np.hypot(xx - presses.centres_px[i, 0], yy - presses.centres_px[i, 1])
+    dx2 = (np.arange(w, dtype=np.float32) - np.float32(presses.centres_px[i, 0])) ** 2
+    dy2 = (np.arange(h, dtype=np.float32) - np.float32(presses.centres_px[i, 1])) ** 2
+    rho = np.sqrt(dy2[:, None] + dx2[None, :])
     inner, outer = (k * presses.radii_px[i] for k in FAR_FROM_PRESS)
     weight = np.clip((rho - inner) / (outer - inner), 0.0, 1.0)[..., None]
     f0 = presses.background_rgb.astype(np.float32)
-    return np.clip(np.rint(f0 + weight * (presses.frames_rgb[i].astype(np.float32) - f0)), 0, 255).astype(np.uint8)
+    blend = f0 + weight * (presses.frames_rgb[i].astype(np.float32) - f0)
+    return np.clip(np.rint(blend, out=blend), 0, 255, out=blend).astype(np.uint8)
 
 
 def drift_classes() -> list[tuple[str, Drift]]:

@@ -12,19 +12,23 @@ import math
 
 import numpy as np
 
+from clothcli.errors import RigConfigError
 from clothcli.rig.config import RigConfig
 from clothcli.rig.protocols import GripperReading, Pose
 from clothcli.sim.depth_camera import DepthRenderer, garment_colour, render_rgb
+from clothcli.sim.drift import DriftMagnitudes, FrameDrift, draw_drift
 from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
 from clothcli.sim.garments import Garment, generate_garment
-from clothcli.sim.gelsight import OpticalModel, load_calibration
+from clothcli.sim.gelsight import SENSORS, OpticalModel, load_calibration
 from clothcli.sim.physics import Closure, decide_grip
 from clothcli.sim.press import PressGeometry, build_press
 from clothcli.sim.scene import Scene, build_scene
 from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
+from clothcli.sim.sensors import sensor_id as sim_sensor_id
 
 ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
 STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS, STREAM_RGB = range(1, 8)
+STREAM_DRIFT = 8
 DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
 
 
@@ -43,6 +47,10 @@ class World:
         self.fps = float(tactile.get("fps", 30.0))
         self.frame_width = int(tactile.get("width", 640))
         self.frame_height = int(tactile.get("height", 480))
+        self.sensor_model = str(tactile.get("model", "gelsight"))  # which real calibration the sensor is built on
+        if self.sensor_model not in SENSORS:
+            raise RigConfigError(f"devices.tactile.model: {self.sensor_model!r} is not a simulated GelSight; "
+                                 f"expected one of {', '.join(SENSORS)}")
         depth = _params(config, "depth")
         self.K = np.asarray(depth.get("K", DEFAULT_K), dtype=np.float64)
         default_T = np.array([[1, 0, 0, 0], [0, -0.917060, 0.398749, -0.434812],
@@ -53,6 +61,7 @@ class World:
         self.garment_rgb = garment_colour(int(garment_seed), self.garment_id)
         sim = config.sim or {}
         self.fault_probabilities = fault_probabilities(sim)
+        self.drift_magnitudes = DriftMagnitudes.from_config(sim.get("drift"))
         self.approach_speed_mm_s = float(sim.get("gripper_approach_speed_mm_s", 200.0))
         self.sensor_index = choose_sensor(self.session_seed, int(sim.get("n_sensors", 5)))
         self._sensor: SimSensor | None = None
@@ -90,6 +99,9 @@ class World:
         self.tactile_rng = self._rng(STREAM_TACTILE)
         self.depth_rng = self._rng(STREAM_DEPTH)
         self.faults: FaultPlan = draw_faults(self.fault_probabilities, self._rng(STREAM_FAULTS))
+        # the sensor drifts between the background frame (above the cloth) and the grasp: seeded per iteration
+        self.drift = draw_drift(self.drift_magnitudes, self._rng(STREAM_DRIFT)) if self.drift_magnitudes.any else None
+        self._frame_drift: FrameDrift | None = None
 
     @property
     def scene(self) -> Scene:
@@ -100,13 +112,13 @@ class World:
     @property
     def sensor(self) -> SimSensor:
         if self._sensor is None:
-            optics = OpticalModel(load_calibration(), self.frame_width, self.frame_height)
+            optics = OpticalModel(load_calibration(self.sensor_model), self.frame_width, self.frame_height)
             self._sensor = SimSensor(sensor_spec(self.sensor_index), optics)
         return self._sensor
 
     @property
     def sensor_id(self) -> str:
-        return sensor_spec(self.sensor_index).sensor_id
+        return sim_sensor_id(self.sensor_model, self.sensor_index)
 
     @property
     def depth_renderer(self) -> DepthRenderer:
@@ -163,8 +175,19 @@ class World:
         return self.render_tactile(), self.clock_s
 
     def render_tactile(self) -> np.ndarray:
+        """The frame now; during a closure with the iteration's drift on it (the background came before)."""
+        if self.closure is None:
+            return self.sensor.blank(self.tactile_rng)
+        frame = self._render_closure()
+        if self.drift is None:
+            return frame
+        if self._frame_drift is None:
+            self._frame_drift = FrameDrift(self.drift, frame.shape[:2])
+        return self._frame_drift.apply(frame)
+
+    def _render_closure(self) -> np.ndarray:
         sensor = self.sensor
-        if self.closure is None or self.closure.outcome.kind == "miss":
+        if self.closure.outcome.kind == "miss":
             return sensor.blank(self.tactile_rng)
         _, force, _, _ = self.closure.state_at(self.clock_s)
         if force <= 0.0:
@@ -190,4 +213,5 @@ class World:
         return {"garment_id": g.garment_id, "textile": g.textile, "sensor": self.sensor_id,
                 "iteration": self.iteration_index, "clock_s": round(self.clock_s, 3),
                 "thickness_mm": round(g.thickness_mm, 3), "texture": g.texture.family,
-                "calibration": load_calibration().source, "yaw_deg": round(math.degrees(self.arm_pose.yaw_rad), 1)}
+                "calibration": f"{self.sensor_model} ({load_calibration(self.sensor_model).source})",
+                "yaw_deg": round(math.degrees(self.arm_pose.yaw_rad), 1)}
