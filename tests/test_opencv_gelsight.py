@@ -118,6 +118,36 @@ def test_a_source_that_blocks_times_out(tmp_path):
         unblock.join(timeout=5)
 
 
+def test_border_crop_and_output_size_as_for_a_gelsight_mini(tmp_path):
+    """The Mini streams its whole sensor; the driver cuts the border and area-averages to the recorded size."""
+    write_video(tmp_path / "mini.avi", 3, "MJPG")
+    with make_sensor(tmp_path / "mini.avi", loop=False, crop_fraction=0.25, output_width=16, output_height=12) as s:
+        frame = s.read().image_rgb
+        info = s.info()
+    assert frame.shape == (12, 16, 3)
+    assert info.details["frame_hw"] == [12, 16] and info.details["source_hw"] == [H, W]
+    cropped = cv2.cvtColor(frame_bgr(0), cv2.COLOR_BGR2RGB)[12:36, 16:48]  # 25 % off each side of 48x64
+    expected = cv2.resize(cropped, (16, 12), interpolation=cv2.INTER_AREA)
+    assert np.abs(frame.astype(int) - expected).mean() < 8  # MJPG is lossy
+
+
+def test_the_gelsight_mini_example_rig_documents_its_capture_settings():
+    from pathlib import Path
+
+    from clothcli.rig.config import load_rig
+
+    path = Path(__file__).resolve().parents[1] / "hardware" / "gelsight_mini_rig.yaml"
+    config = load_rig(path)
+    mini = parse_gelsight_config(config.devices["tactile"], str(path))
+    assert (mini.width, mini.height, mini.fps, mini.fourcc) == (3280, 2464, 25.0, "MJPG")
+    assert (mini.crop_fraction, mini.output_width, mini.output_height) == (0.15, 320, 240)
+    lines = path.read_text().splitlines()
+    for line in lines[lines.index("devices:") + 1:]:
+        stripped = line.strip()
+        if stripped and not stripped.startswith(("#", "- [")) and not stripped.endswith(":"):
+            assert "#" in line, f"undocumented field: {line!r}"
+
+
 def test_read_before_connect_is_refused():
     with pytest.raises(DeviceError, match="not connected"):
         make_sensor("/dev/video99").read()
@@ -142,6 +172,10 @@ def test_config_fields(tmp_path):
         ({"source": 0, "warmup_frames": 1.5}, "devices.tactile.warmup_frames: expected an integer"),
         ({"source": 0, "realtime": "yes"}, "devices.tactile.realtime: expected true or false"),
         ({"source": 0, "exposure": 3}, "devices.tactile.exposure: not a field of driver 'opencv'"),
+        ({"source": 0, "crop_fraction": 0.5}, "devices.tactile.crop_fraction: must be below 0.5"),
+        ({"source": 0, "crop_fraction": -0.1}, "devices.tactile.crop_fraction: must be >= 0"),
+        ({"source": 0, "output_width": 320}, "devices.tactile.output_width: give output_width and output_height"),
+        ({"source": 0, "fourcc": "MJPEG"}, "devices.tactile.fourcc: expected four characters"),
     ],
 )
 def test_malformed_fields(params, message):

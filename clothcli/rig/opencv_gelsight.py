@@ -10,6 +10,10 @@ Never hanging: OpenCV's read() on a camera can block when the device stops strea
 on a worker thread (OpenCV releases the GIL while it reads) and a grab that takes longer than `timeout_s`
 is a DeviceError. A source that yields no frame at all is a DeviceError naming the source.
 Files and folders are paced to `fps` (`realtime: true`) so a replay behaves like the sensor, and loop.
+
+A GelSight Mini is a UVC camera too (`hardware/gelsight_mini_rig.yaml` gives its capture settings): it streams
+its full sensor (3280x2464 at 25 fps); as GelSight's own SDK does, `crop_fraction` cuts the dark border off
+each side and `output_width`/`output_height` area-average what is left to the size that is recorded.
 """
 
 from __future__ import annotations
@@ -46,6 +50,10 @@ class GelSightConfig:
     realtime: bool = True  # pace files and folders to fps
     loop: bool = True  # restart files and folders at their end
     background: Path | None = None  # the no-contact frame (PNG) from `clothcli calibrate gelsight`
+    fourcc: str | None = None  # camera stream format asked of V4L2 (e.g. MJPG), before the size
+    crop_fraction: float = 0.0  # of the width and of the height, cut off each side before anything else
+    output_width: int | None = None  # recorded frame size after the crop (area-averaged); None: as cropped
+    output_height: int | None = None
 
 
 class _Worker:
@@ -126,6 +134,8 @@ class _CaptureSource:
             self.capture.release()
             raise DeviceError(f"{describe}: OpenCV cannot open it (not a camera or readable video)")
         if self.live:
+            if config.fourcc:
+                self.capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*config.fourcc))
             if config.width and config.height:
                 self.capture.set(cv2.CAP_PROP_FRAME_WIDTH, config.width)
                 self.capture.set(cv2.CAP_PROP_FRAME_HEIGHT, config.height)
@@ -157,7 +167,8 @@ class OpenCVGelSight:
         self._worker: _Worker | None = None
         self._frames_read = 0
         self._t0 = 0.0
-        self.frame_shape: tuple[int, int] | None = None
+        self.frame_shape: tuple[int, int] | None = None  # as recorded (after crop and resize)
+        self.source_shape: tuple[int, int] | None = None  # as the source delivers it
         self.background_rgb: np.ndarray | None = None
 
     def _describe(self) -> str:
@@ -214,7 +225,19 @@ class OpenCVGelSight:
         if (want_w and want_w != width) or (want_h and want_h != height):
             raise DeviceError(f"{self._describe()}: delivers {width}x{height} frames, the rig file asks for "
                               f"{want_w}x{want_h}")
-        self.frame_shape = (height, width)
+        self.source_shape = (height, width)
+        self.frame_shape = self._shaped(image).shape[:2]
+
+    def _shaped(self, image: np.ndarray) -> np.ndarray:
+        """The frame as recorded: the border cropped, then area-averaged to the output size, if configured."""
+        config = self.config
+        if config.crop_fraction:
+            h, w = image.shape[:2]
+            dy, dx = int(h * config.crop_fraction), int(w * config.crop_fraction)
+            image = image[dy:h - dy, dx:w - dx]
+        if config.output_width and config.output_height:
+            image = cv2.resize(image, (config.output_width, config.output_height), interpolation=cv2.INTER_AREA)
+        return image
 
     def read(self) -> TactileFrame:
         if self._source is None:
@@ -225,8 +248,9 @@ class OpenCVGelSight:
             if delay > 0:
                 time.sleep(delay)
         image = self._grab_bgr()
-        if image.shape[:2] != self.frame_shape:
+        if image.shape[:2] != self.source_shape:
             raise DeviceError(f"{self._describe()}: frame size changed to {image.shape[1]}x{image.shape[0]}")
+        image = self._shaped(image)
         self._frames_read += 1
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
         return TactileFrame(image_rgb=rgb, time_s=time.monotonic() - self._t0)
@@ -251,6 +275,8 @@ class OpenCVGelSight:
                 details["native_fps"] = round(self._source.native_fps(), 2)
         if self.frame_shape is not None:
             details["frame_hw"] = list(self.frame_shape)
+            if self.source_shape != self.frame_shape:
+                details["source_hw"] = list(self.source_shape)
         details["background"] = str(self.config.background) if self.background_rgb is not None else "none"
         return DeviceInfo(kind="tactile", driver="opencv", model="GelSight (OpenCV)",
                           version=f"OpenCV {cv2.__version__}", details=details)
@@ -285,7 +311,7 @@ def save_background(path: Path, background_rgb: np.ndarray) -> None:
 
 def parse_gelsight_config(spec: DeviceSpec, rig_path: str) -> GelSightConfig:
     allowed = ("source", "sensor_id", "width", "height", "fps", "warmup_frames", "timeout_s", "realtime", "loop",
-               "background")
+               "background", "fourcc", "crop_fraction", "output_width", "output_height")
     params = DeviceParams(spec, rig_path, allowed)
     raw = spec.params.get("source")
     if isinstance(raw, bool) or not isinstance(raw, (int, str)) or raw == "":
@@ -307,7 +333,29 @@ def parse_gelsight_config(spec: DeviceSpec, rig_path: str) -> GelSightConfig:
         realtime=params.flag("realtime", True),
         loop=params.flag("loop", True),
         background=params.path("background") if params.has("background") else None,
+        fourcc=_fourcc(params),
+        crop_fraction=_crop_fraction(params),
+        output_width=params.integer("output_width", minimum=1) if params.has("output_width") else None,
+        output_height=params.integer("output_height", minimum=1) if params.has("output_height") else None,
     )
+
+
+def _fourcc(params: DeviceParams) -> str | None:
+    if not params.has("fourcc"):
+        return None
+    code = params.text("fourcc")
+    if len(code) != 4 or not code.isascii():
+        raise params.error("fourcc", f"expected four characters such as MJPG or YUYV, got {code!r}")
+    return code
+
+
+def _crop_fraction(params: DeviceParams) -> float:
+    if params.has("output_width") != params.has("output_height"):
+        raise params.error("output_width", "give output_width and output_height together")
+    fraction = params.number("crop_fraction", 0.0, minimum=0.0)
+    if fraction >= 0.5:
+        raise params.error("crop_fraction", f"must be below 0.5 (a fraction cut off each side), got {fraction:g}")
+    return fraction
 
 
 @register("tactile", "opencv")
