@@ -31,6 +31,7 @@ KERNEL_REACH = 4.0  # the kernel is cut at this many screening lengths (its weig
 TOLERANCE_MM = 1e-3  # largest misfit |u - d| on the contact at convergence (1 µm)
 MAX_ITERATIONS = 60
 OVERLAP_MM = 1e-7  # a gap below -this is an overlap to remove
+TAIL_FLOOR_MM = 0.002  # the far tail is lowered by this and cut at 0: the rest of the sensor stays exactly flat
 
 
 class GelLayer:
@@ -111,4 +112,7 @@ class GelLayer:
         coarse = cv2.resize(d, (self.grid[1], self.grid[0]), interpolation=cv2.INTER_AREA)
         u, _, _ = self.solve(coarse)
         spread = cv2.resize(u.astype(np.float32), (self.width, self.height), interpolation=cv2.INTER_LINEAR)
+        # WHY the floor: a 2 µm dent is no slope the sensor shows (its tail slopes are ~1e-3, under the
+        # calibration's flat bin), but left in it would make every row of the image a row to render
+        spread -= TAIL_FLOOR_MM
         return np.maximum(d, spread, out=spread)

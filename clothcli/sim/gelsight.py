@@ -42,7 +42,7 @@ SENSORS: dict[str, SensorModel] = {
     "gelsight": SensorModel("gelsight", 0.0295, 1.62),
     # 0.0634 mm/px at 320x240 in GelSight's own SDK configuration for the Mini (gs_sdk): 0.0317 at 640x480;
     # taxim's params.json for the Mini repeats the lab sensor's 0.0295
-    "gelsight_mini": SensorModel("gelsight_mini", 0.0317, 0.6),
+    "gelsight_mini": SensorModel("gelsight_mini", 0.0317, 0.7),
 }
 DEFAULT_SENSOR = "gelsight"
 DEFAULT_PIXMM = SENSORS[DEFAULT_SENSOR].pixmm
