@@ -69,3 +69,18 @@ def test_blank_is_no_contact_and_a_press_is_contact_on_every_sensor(optics, inde
     assert (verdict.frame_scores[:3] < 0.005).all()
     idx = sequence_indices(verdict.max_contact_index, len(frames))
     assert idx[-1] == verdict.max_contact_index and len(idx) == 9
+
+
+def test_the_change_map_given_the_first_frame_is_the_verdicts_measure(optics):
+    """contact_map with the video's first frame scores exactly as judge_contact does (the review views draw it)."""
+    from clothcli.perception.contact import PIXEL_THRESHOLD, contact_map
+
+    sensor = SimSensor(sensor_spec(2), optics)
+    rng = np.random.default_rng(7)
+    background = sensor.blank(rng)
+    drift = draw_drift(DriftMagnitudes(brightness=10.0, gain=0.08, led=8.0, vignetting=0.05), rng)
+    frames = np.stack([apply_drift(sensor.blank(rng), drift),
+                       apply_drift(sensor.render(_press(optics, 40.0, 1.0), (1.0, 0.0), 0.0, rng), drift)])
+    verdict = judge_contact(frames, background)
+    share = float((contact_map(frames[1], background, first_frame=frames[0]) > PIXEL_THRESHOLD).mean())
+    assert verdict.contact and share == pytest.approx(verdict.frame_scores[1], abs=1e-6)

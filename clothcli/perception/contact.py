@@ -201,9 +201,24 @@ def _robust_fit(bg: np.ndarray, frame: np.ndarray, terms: np.ndarray) -> tuple[n
     return coef, ok
 
 
-def contact_map(frame: np.ndarray, background: np.ndarray, downscale: int | None = None) -> np.ndarray:
-    """Relative change of each analysis pixel against the background once drift is removed (max over channels)."""
-    return Reference(background, downscale).change(frame)
+def contact_map(frame: np.ndarray, background: np.ndarray, downscale: int | None = None,
+                first_frame: np.ndarray | None = None) -> np.ndarray:
+    """Relative change of each analysis pixel against the background once drift is removed (max over channels).
+
+    Given the video's `first_frame`, the drift is taken from it as `judge_contact` does (when it is untouched),
+    so the map is exactly the measure behind the verdict; without it the frame's own drift is fitted.
+    """
+    reference = Reference(background, downscale)
+    base = None if first_frame is None else _first_frame(reference, first_frame, PIXEL_THRESHOLD)[1]
+    return reference.change(frame, base)
+
+
+def _first_frame(reference: Reference, first_frame: np.ndarray,
+                 pixel_threshold: float) -> tuple[float, DriftModel | None]:
+    """(the first frame's score, its drift model if it is untouched, else None: each frame gets its own fit)."""
+    change, drift = reference.measure(first_frame)
+    score = float((change > pixel_threshold).mean())
+    return score, (drift if score < UNTOUCHED_SHARE else None)
 
 
 def frame_contact_score(frame: np.ndarray, background: np.ndarray, downscale: int | None = None,
@@ -222,9 +237,7 @@ def judge_contact(frames: np.ndarray, background: np.ndarray, downscale: int | N
     # The closure's first frame has the drift of the whole grasp (a closure lasts a second or two); untouched, it
     # shows that drift alone, so the later frames are judged with its drift model: a broad, smooth press cannot
     # then pass for drift. A video that starts in contact has each frame's drift fitted on its own.
-    first_change, first_drift = reference.measure(frames[0])
-    first_score = float((first_change > pixel_threshold).mean())
-    base = first_drift if first_score < UNTOUCHED_SHARE else None
+    first_score, base = _first_frame(reference, frames[0], pixel_threshold)
     scores = np.array([first_score] + [reference.score(f, pixel_threshold, base) for f in frames[1:]],
                       dtype=np.float32)
     best = float(scores.max())
