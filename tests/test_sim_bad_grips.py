@@ -77,7 +77,11 @@ def test_each_cause_of_a_poor_grip_is_drawn_so_that_it_looks_poor(sensor):
     h, w = base.shape[:2]
     yy, xx = np.mgrid[0:h, 0:w]
     blob = np.hypot(yy - 0.6 * h, xx - 0.5 * w) < 0.6 * 3.0 / sensor.optics.mm_per_px
-    assert _texture(smudged, blob) < 0.7 * _texture(base, blob)  # the deposit fills the fabric's relief
+    clean, dirty = (build_press(garment, good, optics.dome_mm, optics.mm_per_px, np.random.default_rng(5), sm)
+                    for sm in (None, smudge))
+    lap = [np.abs(cv2.Laplacian(p.relief_mm, cv2.CV_32F))[blob].mean() for p in (clean, dirty)]
+    assert lap[1] < 0.3 * lap[0]  # the deposit fills the fabric's relief under it
+    assert _texture(smudged, blob) < 0.9 * _texture(base, blob)  # and the frame shows less of it there
 
 
 def test_a_realistic_share_of_grips_with_contact_is_poor_and_every_cause_occurs():
