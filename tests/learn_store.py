@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 from factories import make_record
 
+from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
-from clothcli.store.recording import iteration_filename, write_iteration
+from clothcli.store.recording import FORMAT_VERSION, iteration_filename, write_iteration
 
 
 def garment_labels(garment_id: int) -> dict[str, int]:
@@ -23,10 +24,14 @@ def garment_labels(garment_id: int) -> dict[str, int]:
 
 
 def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_frames: int = 10,
-                     failed_every: int = 4, label: bool = True, height: int = 48, width: int = 64) -> Path:
+                     failed_every: int = 4, label: bool = True, height: int = 48, width: int = 64,
+                     store_contact: bool = True, format_version: int = FORMAT_VERSION,
+                     order: list[int] | None = None) -> Path:
+    """`store_contact`: each file carries its per-frame contact measure, as collection writes it (False: as
+    format-1 files, whose max-contact frame training has to compute). `order`: the garments' insertion order."""
     schema = load_schema()
     with Catalog.open(root) as catalog:
-        for g in range(n_garments):
+        for g in order if order is not None else range(n_garments):
             catalog.ensure_garment(g, source="sim", name=f"garment {g}", sim_seed=g)
             session_id = f"g{g:04d}-c-test"
             catalog.create_session(session_id, g, "collect", "test", g, "test-0", iterations, {})
@@ -36,7 +41,12 @@ def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_fra
                                   contact=success, seed=100 * g, height=height, width=width)
                 _texture(rec, g)
                 _ridge(rec, success, np.random.default_rng(1000 * g + i))
-                path = write_iteration(catalog.session_dir(g, session_id) / iteration_filename(i), rec)
+                if store_contact:
+                    verdict = judge_contact(rec.frames_rgb, rec.background_rgb)
+                    rec.frame_scores, rec.verdict_version = verdict.frame_scores, VERDICT_VERSION
+                    rec.max_contact_index = verdict.max_contact_index
+                path = write_iteration(catalog.session_dir(g, session_id) / iteration_filename(i), rec,
+                                       format_version=format_version)
                 catalog.add_iteration(rec, path)
             catalog.set_session_status(session_id, "finished")
             if label:

@@ -11,7 +11,7 @@ from learn_store import make_learn_store
 
 from clothcli.errors import ClothError, ModelError
 from clothcli.learn.checkpoint import load_checkpoint, model_from_checkpoint
-from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, TactileDataset, collect_samples
+from clothcli.learn.datasets import collect_samples, make_dataset, prepare_samples
 from clothcli.learn.train import TrainConfig, train
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
@@ -87,8 +87,7 @@ def test_tactile_dataset_masks_missing_labels_and_uses_valid_iterations_only(sto
         samples = collect_samples(catalog, schema, "tactile")
     assert len(samples) == sum(r.effective_valid for r in rows) < len(rows)
     partial = [s.__class__(s.path, s.garment_id, s.success, (s.targets[0],) + (-1,) * 10) for s in samples[:2]]
-    index = ContactIndex(tmp_path / CONTACT_INDEX_FILE)
-    index.ensure(store, [s.path for s in partial])
-    x, t = TactileDataset(store, partial, index, "video", (16, 20), train=True)[0]
-    assert x.shape == (9, 3, 16, 20) and t.tolist()[1:] == [-1] * 10
-    assert ContactIndex(tmp_path / CONTACT_INDEX_FILE).entries == index.entries  # cached on disk
+    for use_cache in (True, False):
+        prepared = prepare_samples(store, "video", partial, (16, 20), use_cache)
+        x, t = make_dataset("video", store, partial, prepared.cache, (16, 20), True, 0)[0]
+        assert x.shape == (9, 3, 16, 20) and t.tolist()[1:] == [-1] * 10

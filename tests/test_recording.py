@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -12,9 +13,11 @@ from factories import make_record
 from clothcli.errors import RecordingError
 from clothcli.store.recording import (
     FORMAT_VERSION,
+    FRAME_CODECS,
     frame_count,
     open_iteration,
     read_iteration,
+    stored_contact,
     verify_frames,
     write_iteration,
 )
@@ -41,13 +44,19 @@ def test_round_trip_keeps_every_field(tmp_path):
     assert back.frames_rgb.dtype == np.uint8 and back.n_frames == 7
 
 
-def test_layout_is_plain_hdf5_one_deflate_chunk_per_frame(tmp_path):
-    rec, path = _write(tmp_path, n_frames=5, height=30, width=40)
+@pytest.mark.parametrize("codec", FRAME_CODECS)
+def test_layout_is_plain_hdf5_one_chunk_per_frame_background_one_chunk(tmp_path, codec):
+    rec = make_record(n_frames=5, height=30, width=40)
+    path = write_iteration(tmp_path / "iter_0000.h5", rec, frame_codec=codec)
     with h5py.File(path, "r") as h5:
-        frames = h5["gelsight/frames"]
-        assert frames.chunks == (1, 30, 40, 3) and frames.compression == "gzip"
-        np.testing.assert_array_equal(frames[()], rec.frames_rgb)  # h5py's own deflate filter decodes it
-        assert h5.attrs["format_version"] == FORMAT_VERSION
+        frames, background = h5["gelsight/frames"], h5["gelsight/background"]
+        assert frames.chunks == (1, 30, 40, 3) and background.chunks == (30, 40, 3)
+        want = "gzip" if codec == "deflate" else None
+        assert frames.compression == want and background.compression == want
+        assert frames.fletcher32 == (codec == "fletcher32")  # a damaged chunk is detected either way
+        np.testing.assert_array_equal(frames[()], rec.frames_rgb)  # h5py's own filters decode it: no plugin
+        np.testing.assert_array_equal(background[()], rec.background_rgb)
+        assert h5.attrs["format_version"] == FORMAT_VERSION == 2
         assert h5["depth/patch_m"].attrs["size_m"] == pytest.approx(0.11)
         assert h5["gripper/force_n"].shape == (5,)
     with open_iteration(path) as h5:
@@ -137,3 +146,52 @@ def test_missing_and_non_hdf5_files(tmp_path):
     junk.write_text("not hdf5 at all")
     with pytest.raises(RecordingError, match="not a readable HDF5 file"):
         read_iteration(junk)
+
+
+def test_per_frame_contact_measure_round_trips(tmp_path):
+    rec = make_record(n_frames=6)
+    rec.frame_scores = np.linspace(0, 0.3, 6).astype(np.float32)
+    rec.verdict_version, rec.max_contact_index = 3, 5
+    path = write_iteration(tmp_path / "a.h5", rec)
+    with open_iteration(path) as h5:
+        stored = stored_contact(h5)
+    assert (stored.verdict_version, stored.max_contact_index, stored.n_frames) == (3, 5, 6)
+    np.testing.assert_array_equal(stored.frame_scores, rec.frame_scores)
+    back = read_iteration(path)
+    assert back.verdict_version == 3 and back.max_contact_index == 5 and back.format_version == 2
+
+
+def test_a_recording_without_the_measure_says_so(tmp_path):
+    _, path = _write(tmp_path)
+    with open_iteration(path) as h5:
+        assert stored_contact(h5).verdict_version == 0
+
+
+def test_format_1_files_written_by_the_landed_code_still_read():
+    """tests/data/format1_iter.h5 was written by clothcli at commit 64d1c6a (format 1)."""
+    path = Path(__file__).parent / "data" / "format1_iter.h5"
+    rec = read_iteration(path)
+    assert rec.format_version == 1 and rec.n_frames == 6 and rec.frames_rgb.shape == (6, 24, 32, 3)
+    assert rec.verdict_version == 0 and rec.frame_scores is None and rec.attrs["max_contact_index"] == 5
+    assert verify_frames(path, every_frame=True) == 6
+    want = make_record(n_frames=6, height=24, width=32, seed=3)
+    np.testing.assert_array_equal(rec.frames_rgb, want.frames_rgb)
+    np.testing.assert_array_equal(rec.background_rgb, want.background_rgb)
+
+
+def test_format_1_can_still_be_written_for_benchmarks(tmp_path):
+    rec = make_record(n_frames=3)
+    rec.frame_scores = np.zeros(3, np.float32)
+    path = write_iteration(tmp_path / "a.h5", rec, format_version=1)
+    with h5py.File(path, "r") as h5:
+        assert h5.attrs["format_version"] == 1 and "frame_scores" not in h5["verdict"]
+        assert h5["gelsight/frames"].compression == "gzip"
+    assert read_iteration(path).format_version == 1
+
+
+def test_unknown_codec_or_version_is_refused(tmp_path):
+    rec = make_record(n_frames=2)
+    with pytest.raises(RecordingError, match="codec"):
+        write_iteration(tmp_path / "a.h5", rec, frame_codec="zstd")
+    with pytest.raises(RecordingError, match="version 7"):
+        write_iteration(tmp_path / "b.h5", rec, format_version=7)

@@ -6,22 +6,18 @@ import signal
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from clothcli.cli.common import console, data_root, err_console, open_catalog, parse_garment_id
-from clothcli.collect.session import (
-    DEFAULT_ITERATIONS,
-    SessionResult,
-    StopRequest,
-    collect,
-    new_plan,
-    resume_plan,
-)
+from clothcli.collect.options import DEFAULT_ITERATIONS
 from clothcli.errors import ClothError, DeviceError
+
+if TYPE_CHECKING:
+    from clothcli.collect.session import SessionResult, StopRequest
 
 
 class InterruptedSession(ClothError):
@@ -107,6 +103,8 @@ def register(app: typer.Typer) -> None:
         policy: str = typer.Option("random", "--policy", help="Grip choice: random (the paper's) or strongest."),
     ) -> None:
         """Run an autonomous collection session on one garment: every gripping iteration to HDF5."""
+        from clothcli.collect.session import StopRequest, collect, new_plan, resume_plan
+
         garment_id = parse_garment_id(garment)
         catalog = open_catalog(ctx)
         try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import typer
 from rich import box
@@ -12,15 +13,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from clothcli.cli import data_import
-from clothcli.cli.common import console, open_catalog
+from clothcli.cli.common import console, data_root, open_catalog
 from clothcli.schema import load_schema
-from clothcli.store.check import ERROR, WARNING, check_dataset, fix_dataset
 from clothcli.store.info import GarmentSummary, dataset_summary
-from clothcli.store.reindex import reindex, scan_recordings
+
+# the recording readers (h5py, numpy) load only in the commands that open recordings: `data info` starts fast
 
 data_app = typer.Typer(help="Inspect, check, reindex and import the dataset.", no_args_is_help=True)
 
-_LEVEL_STYLE = {ERROR: "bold red", WARNING: "yellow", "info": "dim"}
+_LEVEL_STYLE = {"error": "bold red", "warning": "yellow", "info": "dim"}
 
 
 @contextmanager
@@ -75,6 +76,9 @@ def check_cmd(
 
     Stray `.partial` temporary files of interrupted writes are warnings (exit 0); --fix removes them.
     """
+    from clothcli.store.check import ERROR, WARNING, check_dataset, fix_dataset
+    from clothcli.store.reindex import scan_recordings
+
     schema = load_schema()
     with open_catalog(ctx, create=False) as catalog:
         finished, _ = scan_recordings(catalog.root)
@@ -89,6 +93,9 @@ def check_cmd(
             console.print(table)
         errors, warnings = report.count(ERROR), report.count(WARNING)
         console.print(f"{report.files} file(s), {report.rows} index row(s): {errors} error(s), {warnings} warning(s)")
+        if report.format_versions:
+            console.print("recording format: " + ", ".join(
+                f"version {v}: {n} file(s)" for v, n in sorted(report.format_versions.items(), reverse=True)))
         if fix:
             for line in fix_dataset(catalog, report) or ["nothing to fix"]:
                 console.print(f"fix: {escape(line)}")
@@ -105,6 +112,8 @@ def reindex_cmd(ctx: typer.Context) -> None:
 
     Labels and review verdicts live only in the catalog and are kept.
     """
+    from clothcli.store.reindex import reindex, scan_recordings
+
     with open_catalog(ctx) as catalog:
         finished, _ = scan_recordings(catalog.root)
         with _progress("reindexing", len(finished)) as advance:
@@ -122,6 +131,75 @@ def reindex_cmd(ctx: typer.Context) -> None:
         console.print(f"[red]not indexed[/] {escape(rel)}: {escape(why)}", highlight=False)
     if report.unreadable or report.conflicts:
         raise typer.Exit(1)
+
+
+@data_app.command("cache")
+def cache_cmd(
+    ctx: typer.Context,
+    network: str = typer.Option("tactile", "--network", help="tactile | video | depth | all"),
+    arch: str = typer.Option("compact", "--arch", help="The architecture whose input size is cached (compact "
+                             "64x80, vgg16/vgg19 224x224)."),
+    model: Path | None = typer.Option(None, "--model", help="Cache for this model's network and input size instead."),
+    check: bool = typer.Option(False, "--check", help="Only report what is cached; exit 1 when anything is missing, "
+                               "stale or unreadable."),
+    workers: int = typer.Option(2, "--workers", help="Processes that decode the recordings."),
+) -> None:
+    """Build (or check) the decoded training cache that `train` and `eval` read: DATA/cache/, ~0.3 MB per
+    recording at 224x224 for the image network. Only recordings new or changed since are decoded."""
+    from clothcli.learn.cache import CacheSpec, FrameCache, cache_root
+    from clothcli.learn.datasets import collect_samples
+    from clothcli.learn.models import arch_spec
+    from clothcli.learn.train import labelled, report_unreadable
+
+    jobs = _cache_jobs(network, arch, model)
+    schema = load_schema()
+    root = data_root(ctx)
+    with open_catalog(ctx, create=False) as catalog:
+        wanted = {net: [s.path for s in labelled(collect_samples(catalog, schema, net))] for net, _ in jobs}
+    table = Table(title=f"decoded cache of {root} (in {cache_root(root)})", title_justify="left")
+    table.add_column("cache", no_wrap=True)
+    for col in ("recordings", "added now", "judged now", "unreadable", "size", "per recording"):
+        table.add_column(col, justify="right")
+    incomplete = False
+    for net, hw in jobs:
+        cache = FrameCache.for_dataset(root, CacheSpec.for_network(net, hw or arch_spec(arch).input_hw))
+        paths = wanted[net]
+        if check:
+            stale = cache.stale(root, paths)
+            bad = [(p, cache.entries[p].error) for p in paths if p in cache.entries and cache.entries[p].error
+                   and p not in stale]
+            incomplete |= bool(stale or bad)
+            added, judged = f"{len(stale)} missing or stale", "-"
+        else:
+            with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                          console=console, transient=True) as bar:
+                report = cache.build(root, paths, workers, bar)
+            bad, added, judged = report.unreadable, str(report.added), str(report.scanned)
+        size = cache.disk_bytes() if cache.folder.exists() else 0
+        good = max(len(paths) - len(bad), 1)
+        table.add_row(escape(cache.folder.name), str(len(paths)), added, judged, str(len(bad)),
+                      f"{size / 1e6:.1f} MB", f"{size / good / 1e6:.3f} MB")
+        report_unreadable(console, bad)
+    console.print(table)
+    if check and incomplete:
+        raise typer.Exit(1)
+
+
+def _cache_jobs(network: str, arch: str, model: Path | None) -> list[tuple[str, tuple[int, int] | None]]:
+    """(network, input size or None for the arch's) for each cache to build."""
+    from clothcli.errors import ClothError
+    from clothcli.learn.options import NETWORKS
+
+    if model is not None:
+        from clothcli.learn.checkpoint import load_checkpoint
+
+        doc = load_checkpoint(model)
+        return [(doc["network"], tuple(doc["input_hw"]))]
+    if network == "all":
+        return [(n, None) for n in NETWORKS]
+    if network not in NETWORKS:
+        raise ClothError(f"--network {network!r}: choose one of {', '.join(NETWORKS)} or all")
+    return [(network, None)]
 
 
 def register(app: typer.Typer) -> None:

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from clothcli.cli.common import console, data_root
-from clothcli.importers.icra18 import Icra18Importer, ImportReport
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
+
+if TYPE_CHECKING:
+    from clothcli.importers.icra18 import ImportReport
 
 
 def _summary(report: ImportReport, root: Path) -> Table:
@@ -50,6 +53,8 @@ def register(data_app: typer.Typer) -> None:
         listed at the end and skipped.
         """
         root = data if data is not None else data_root(ctx)
+        from clothcli.importers.icra18 import Icra18Importer
+
         with Catalog.open(root) as catalog:
             importer = Icra18Importer(catalog, load_schema(), garment_offset=garment_offset)
             with Progress(TextColumn("[bold]importing"), BarColumn(), MofNCompleteColumn(),

@@ -69,6 +69,8 @@ def register(app: typer.Typer) -> None:
                                      "compare contact rates."),
         json_out: Path = typer.Option(None, "--json-out", dir_okay=False, help="--evaluate: write JSON here."),
         markdown: Path = typer.Option(None, "--markdown", dir_okay=False, help="--evaluate: write Markdown here."),
+        threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
+                                    "all cores)."),
     ) -> None:
         """Explore a garment closed-loop: the depth network picks the grip, the tactile network predicts, and
         the robot re-tries while the washing method's top probability stays below --threshold."""
@@ -89,15 +91,18 @@ def register(app: typer.Typer) -> None:
                 raise ClothError("--compare-policies, --json-out and --markdown go with --evaluate")
         if rig is not None and not rig.exists():
             raise ClothError(f"--rig {rig}: no such rig file")
+        from clothcli.learn.threads import thread_count, torch_threads
+
         schema = load_schema()
         models = load_models(tactile_model, depth_model, schema)
         catalog = open_catalog(ctx)
         try:
-            if evaluate:
-                _evaluate(catalog, models, settings, garments, repeats, 0 if seed is None else seed, compare,
-                          as_json, json_out, markdown, schema)
-            else:
-                _explore_one(catalog, models, settings, parse_garment_id(garment), seed, as_json, schema)
+            with torch_threads(thread_count(0, threads)):
+                if evaluate:
+                    _evaluate(catalog, models, settings, garments, repeats, 0 if seed is None else seed, compare,
+                              as_json, json_out, markdown, schema)
+                else:
+                    _explore_one(catalog, models, settings, parse_garment_id(garment), seed, as_json, schema)
         finally:
             catalog.close()
 

@@ -10,8 +10,7 @@ from rich.table import Table
 
 from clothcli.cli.common import console, data_root
 from clothcli.errors import ClothError
-from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, PAPER_ARCH
-from clothcli.learn.splits import SPLIT_MODES
+from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, PAPER_ARCH, SPLIT_MODES
 from clothcli.schema import load_schema
 
 
@@ -33,7 +32,14 @@ def register(app: typer.Typer) -> None:
                                                help="Weights to start from: a torchvision VGG state dict "
                                                "(ImageNet) or another clothcli model."),
         seed: int = typer.Option(0, "--seed", help="Seed of the split, the shuffling and the augmentation."),
-        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        workers: int = typer.Option(None, "--workers", help="DataLoader worker processes (default: 0 reading "
+                                    "the cache on CPU, else 2; the cache is built on 2 or this many)."),
+        threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
+                                    "cores - workers, at least 1)."),
+        cache: bool = typer.Option(True, "--cache/--no-cache", help="Read epochs from the decoded cache "
+                                   "(DATA/cache) or straight from the recordings."),
+        strict: bool = typer.Option(False, "--strict", help="Stop on an unreadable recording instead of skipping it."),
+        amp: bool = typer.Option(None, "--amp/--no-amp", help="bf16 autocast (default: on for CUDA, off for CPU)."),
         split: str = typer.Option("random", "--split", help=f"{' | '.join(SPLIT_MODES)} (icra18: the imported "
                                   "dataset's own train/test garments)"),
         split_file: Path | None = typer.Option(None, "--split-file", dir_okay=False,
@@ -46,20 +52,24 @@ def register(app: typer.Typer) -> None:
         config = TrainConfig(network=network, arch=arch, epochs=epochs, batch=batch, lr=lr, seed=seed,
                              workers=workers, device=device, split=split,
                              split_file=str(split_file) if split_file else None,
-                             pretrained=str(pretrained) if pretrained else None)
+                             pretrained=str(pretrained) if pretrained else None, threads=threads, cache=cache,
+                             strict=strict, amp=amp)
         root = data_root(ctx)
         out_dir = out or (root / "models" / network)
         result = train(root, out_dir, config, resume=resume, console=console)
         if not env_from_torchrun().is_main:
             return
         table = Table(title=f"{arch} {network} model")
-        for col in ("epochs", "train / seen / unseen iterations", "last train loss", "seen accuracy (mean)",
-                    "trained s"):
+        for col in ("epochs", "train / seen / unseen iterations", "skipped unreadable", "last train loss",
+                    "seen accuracy (mean)", "trained s"):
             table.add_column(col)
         last = result.history[-1] if result.history else {}
         table.add_row(str(last.get("epoch", "–")), " / ".join(str(result.counts.get(k, 0)) for k in
                                                               ("train", "val", "test")),
-                      str(last.get("train_loss", "–")), str(last.get("val_acc", "–")), f"{result.trained_s:.1f}")
+                      str(len(result.unreadable)), str(last.get("train_loss", "–")), str(last.get("val_acc", "–")),
+                      f"{result.trained_s:.1f}")
+        table.caption = (f"{result.threads} torch thread(s); cache: {result.cached} recording(s) added, "
+                         f"{result.scanned} without a stored contact measure judged now")
         console.print(table)
         console.print(f"model: {result.checkpoint}  (metrics: {result.checkpoint.parent / 'metrics.csv'})")
 
@@ -71,17 +81,28 @@ def register(app: typer.Typer) -> None:
         markdown: Path | None = typer.Option(None, "--markdown", dir_okay=False, help="Write Table II as Markdown."),
         png: Path | None = typer.Option(None, "--png", dir_okay=False, help="Write a bar chart (PNG)."),
         confusion: bool = typer.Option(False, "--confusion", help="Print the confusion matrices (unseen)."),
-        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        workers: int = typer.Option(2, "--workers", help="Processes that build the cache (or read recordings "
+                                    "with --no-cache)."),
         device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N | auto"),
+        threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
+                                    "cores - workers, at least 1)."),
+        cache: bool = typer.Option(True, "--cache/--no-cache", help="Use the decoded cache (DATA/cache)."),
+        strict: bool = typer.Option(False, "--strict", help="Stop on an unreadable recording instead of skipping it."),
     ) -> None:
         """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II)."""
         from rich.progress import Progress
 
         from clothcli.learn.evaluate import evaluate_model, grip_rows, table_rows, to_json, to_markdown, to_png
+        from clothcli.learn.threads import thread_count, torch_threads
+        from clothcli.learn.train import report_unreadable
 
         schema = load_schema()
-        with Progress(console=console, transient=True) as bar:
-            evals = [evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar) for m in models]
+        with torch_threads(thread_count(0 if cache else workers, threads)), \
+                Progress(console=console, transient=True) as bar:
+            evals = [evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar, use_cache=cache,
+                                    strict=strict) for m in models]
+        for e in evals:
+            report_unreadable(console, e.unreadable)
         for header, rows in (table_rows(evals), grip_rows(evals)):
             if rows:
                 table = Table(*header, title="Property perception (Table II)" if header[0] == "Property" else
@@ -90,8 +111,9 @@ def register(app: typer.Typer) -> None:
                     table.add_row(*r)
                 console.print(table)
         for e in evals:
+            skipped = f", {len(e.unreadable)} unreadable skipped" if e.unreadable else ""
             console.print(f"{e.input} ({e.arch}, {e.epochs} epochs, trained {e.trained_s:.0f} s): "
-                          f"{e.counts['train']} train / {e.counts['val']} seen / {e.counts['test']} unseen")
+                          f"{e.counts['train']} train / {e.counts['val']} seen / {e.counts['test']} unseen{skipped}")
         if confusion:
             for e in evals:
                 for s in e.scores["unseen"]:
@@ -113,15 +135,19 @@ def register(app: typer.Typer) -> None:
                                                help="The sensor's no-contact image for a video file "
                                                "(default: the video's first frame)."),
         method: str = typer.Option("product", "--combine", help="Session: normalised product | mean."),
+        threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
+                                    "all cores)."),
     ) -> None:
         """Every property's predicted class and probability, and the re-trial verdict (washing method ≥ 0.75)."""
         from clothcli.learn.infer import infer_path, load_model
+        from clothcli.learn.threads import thread_count, torch_threads
 
         if method not in COMBINE_METHODS:
             raise ClothError(f"--combine {method!r}: choose one of {', '.join(COMBINE_METHODS)}")
         loaded = load_model(model, load_schema())
         root = data_root(ctx)
-        results = [infer_path(loaded, _locate(p, root), background, method) for p in recordings]
+        with torch_threads(thread_count(0, threads)):
+            results = [infer_path(loaded, _locate(p, root), background, method) for p in recordings]
         if as_json:
             typer.echo(json.dumps([{"source": r.source, "kind": r.kind,
                                     "predictions": [p.to_dict() for p in r.predictions],

@@ -22,7 +22,7 @@ import numpy as np
 from clothcli.collect.policies import GripPolicy
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.perception.candidates import CandidateParams, Candidates, wrinkle_candidates
-from clothcli.perception.contact import judge_contact
+from clothcli.perception.contact import judge_contact, stored_verdict
 from clothcli.perception.patch import PATCH_PIXELS, PATCH_SIZE_M, crop_patch
 from clothcli.perception.world_frame import DEFAULT_RESOLUTION_MM, GridSpec, WorldGrid, depth_to_world_grid
 from clothcli.rig.config import RigConfig
@@ -311,6 +311,7 @@ def _record(rig: Rig, index: int, ctx: IterationContext, progress: _Progress, st
                        else None),
         descent_z_m=target.grip.z_m if target else math.nan,
         attrs=attrs,
+        **stored_verdict(verdict),
     )
 
 

@@ -39,7 +39,7 @@ from clothcli.store.recording import (
 
 CHOICE_STREAM = 0xC0_11EC7  # separates the candidate choice from the simulator's streams
 DEFAULT_GARMENT_SEED = 0  # the simulated wardrobe `clothcli collect` draws an unknown garment from
-DEFAULT_ITERATIONS = 43  # the paper: 6616 iterations over 153 garments
+from clothcli.collect.options import DEFAULT_ITERATIONS  # noqa: E402,F401  (the paper: 6616 over 153 garments)
 
 
 class StopRequest:

@@ -1,14 +1,18 @@
-"""Datasets from the store: catalog rows + HDF5 recordings → network inputs and per-property targets.
+"""Datasets from the store: catalog rows + recordings → network inputs and per-property targets.
 
-HDF5 files are opened lazily inside whichever process reads them (each DataLoader worker keeps its own
-small cache of open files; nothing is opened in the parent before the workers fork). The max-contact
-frame of each iteration is computed once (a scan over the videos with `judge_contact`) and cached in
-`contact_index.json` next to the model; recordings are never rewritten.
+Two sources give the same inputs (a test holds them equal): the decoded cache (`learn/cache.py`, the
+default: an epoch reads only a memory map, a whole batch at a time) and the recordings themselves
+(`--no-cache`: HDF5 files opened lazily inside whichever process reads them; each DataLoader worker
+keeps a few open files and their resized background). Either way the max-contact frame of a recording
+is the one its stored contact measure names, computed only for recordings that lack it, and unreadable
+recordings are found before the first epoch (`prepare_samples`), never inside a loader worker.
+
+Augmentation (the paper's random intensity offset; for video a jitter of the 9 time stamps) is drawn
+per epoch from (seed, epoch) for every item at once, so it does not depend on the loader's workers.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -19,18 +23,18 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from clothcli.errors import RecordingError
+from clothcli.errors import ClothError, RecordingError
+from clothcli.learn.cache import CacheSpec, FrameCache
 from clothcli.learn.models import DEPTH_HEAD
-from clothcli.learn.preprocess import add_intensity_offset, depth_input, tactile_input, tactile_sequence
-from clothcli.perception.contact import judge_contact
-from clothcli.perception.frames import jittered_sequence_indices, sequence_indices
+from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, resize_to
+from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
 from clothcli.store.catalog import Catalog
 from clothcli.store.recording import open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
-CONTACT_INDEX_FILE = "contact_index.json"
 _OPEN_FILES_PER_WORKER = 16
+_AUGMENT_STREAM = 0xA06
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,13 @@ def head_sizes(network: str, schema: Schema) -> dict[str, int]:
 
 
 def collect_samples(catalog: Catalog, schema: Schema, network: str) -> list[Sample]:
-    """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target."""
+    """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target.
+
+    Ordered by path, not by catalog row: a dataset collected by parallel processes (rows in whichever
+    order they committed) gives the same samples in the same order, hence the same training run."""
     labels_of: dict[int, dict[str, int]] = {}
     out: list[Sample] = []
-    for row in catalog.iterations():
+    for row in sorted(catalog.iterations(), key=lambda r: r.path):
         ok = row.effective_valid
         if network == "depth":
             targets: tuple[int, ...] = (int(ok),)
@@ -77,38 +84,215 @@ def garment_strata(catalog: Catalog, schema: Schema) -> dict[int, str]:
     return strata
 
 
+# ---- finding what each sample needs, and which recordings cannot be read --------------------------------
+
+@dataclass
+class Prepared:
+    """The samples that can be read, their cache (arrays or index only), and what was skipped."""
+
+    samples: list[Sample]
+    cache: FrameCache
+    unreadable: list[tuple[str, str]]  # (path, why)
+    scanned: int  # recordings whose contact measure had to be computed now
+    added: int  # recordings newly added to the cache
+
+
+def prepare_samples(root: Path, network: str, samples: list[Sample], input_hw: tuple[int, int], use_cache: bool,
+                    workers: int = 0, progress=None, strict: bool = False) -> Prepared:
+    """Build (or reuse) the cache for `samples` and drop the unreadable ones (`strict`: refuse instead)."""
+    spec = CacheSpec.for_network(network, input_hw, arrays=use_cache)
+    cache = FrameCache.for_dataset(root, spec)
+    report = cache.build(root, [s.path for s in samples], workers, progress)
+    bad = dict(report.unreadable)
+    if bad and strict:
+        listed = "; ".join(f"{p}: {why}" for p, why in report.unreadable[:5])
+        more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
+        raise ClothError(f"{len(bad)} unreadable recording(s) (--strict): {listed}{more}")
+    return Prepared([s for s in samples if s.path not in bad], cache, report.unreadable, report.scanned,
+                    report.added)
+
+
+def worker_init(_worker_id: int) -> None:
+    """One OpenCV thread per worker: the workers already use the cores."""
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
+
+
+def _passthrough(batch):
+    return batch
+
+
+def make_loader(dataset: Dataset, batch: int, workers: int, shuffle: bool = False, generator=None, sampler=None,
+                drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
+    """A DataLoader; a dataset that reads whole batches (`__getitems__`) hands its batch through as is.
+
+    It always has a generator of its own: a loader without one draws its workers' base seed from torch's
+    global generator, so whether a loader was made (e.g. a cache build on the first run only) would
+    change the model's initialisation and dropout after it."""
+    batched = hasattr(dataset, "__getitems__")
+    return DataLoader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
+                      generator=generator if generator is not None else torch.Generator().manual_seed(0),
+                      num_workers=workers, worker_init_fn=worker_init, drop_last=drop_last,
+                      pin_memory=pin_memory, collate_fn=_passthrough if batched else None)
+
+
+# ---- the datasets --------------------------------------------------------------------------------------
+
+class _Augmented(Dataset):
+    """Targets and the per-epoch augmentation tables shared by every dataset here."""
+
+    def __init__(self, samples: list[Sample], train: bool, seed: int):
+        self.samples, self.train, self.seed = samples, train, seed
+        self.targets = torch.tensor([s.targets for s in samples], dtype=torch.long).reshape(len(samples), -1)
+        self.set_epoch(0)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+        rng = np.random.default_rng((self.seed, epoch, _AUGMENT_STREAM))
+        n = len(self.samples)
+        self.offsets = rng.uniform(-INTENSITY_OFFSET_MAX, INTENSITY_OFFSET_MAX, (n, 3)).astype(np.float32)
+        self.shifts = rng.integers(-1, 1, n)  # the video's end: never past the max-contact frame (force only rises)
+        self.steps = np.maximum(1, DEFAULT_STEP_FRAMES + rng.integers(-1, 2, n))
+        self.flips = rng.random(n) < 0.5  # depth: a parallel gripper grips the same either way round
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+
+class _Tactile(_Augmented):
+    """`mode='image'`: the max-contact frame → (3, h, w). `mode='video'`: 9 frames at equal steps up to
+    it → (9, 3, h, w). Training adds the random intensity offset, and for video the time-stamp jitter."""
+
+    def __init__(self, samples: list[Sample], cache: FrameCache, mode: str, input_hw: tuple[int, int],
+                 train: bool, seed: int):
+        super().__init__(samples, train, seed)
+        self.mode, self.input_hw = mode, tuple(input_hw)
+        entries = [cache.entries[s.path] for s in samples]
+        self.n_frames = np.array([e.n_frames for e in entries], np.int64)
+        self.max_contact = np.array([e.max_contact for e in entries], np.int64)
+
+    def frame_indices(self, i: int) -> np.ndarray:
+        m, n = int(self.max_contact[i]), int(self.n_frames[i])
+        if self.mode != "video":
+            return np.array([m])
+        if self.train:
+            return sequence_indices(m, n, step_frames=int(self.steps[i]), end_shift=int(self.shifts[i]))
+        return sequence_indices(m, n)
+
+    def compose(self, frames: np.ndarray, backgrounds: np.ndarray, order: np.ndarray) -> np.ndarray:
+        """Resized uint8 frames (B, T, h, w, 3) and backgrounds (B, h, w, 3) of items `order` → the
+        network input (B, T, 3, h, w), or (B, 3, h, w) for the image network."""
+        x = (frames.astype(np.float32) - backgrounds[:, None].astype(np.float32)) * (1.0 / TACTILE_SCALE)
+        if self.train:
+            x += self.offsets[order][:, None, None, None, :]
+        x = np.ascontiguousarray(np.moveaxis(x, -1, -3))
+        return x if self.mode == "video" else x[:, 0]
+
+
+class TactileDataset(_Tactile):
+    """Straight from the recordings (`--no-cache`)."""
+
+    def __init__(self, root: Path, samples: list[Sample], cache: FrameCache, mode: str,
+                 input_hw: tuple[int, int], train: bool = False, seed: int = 0):
+        super().__init__(samples, cache, mode, input_hw, train, seed)
+        self.files = _FileCache(root, input_hw)
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
+        sample = self.samples[i]
+        try:
+            h5, background = self.files.get(sample.path)
+            frames = read_frames(h5, self.frame_indices(i))
+        except (KeyError, OSError) as exc:
+            raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
+        resized = np.stack([resize_to(f, self.input_hw) for f in frames])
+        return torch.from_numpy(self.compose(resized[None], background[None], np.array([i]))[0]), self.targets[i]
+
+
+class CachedTactileDataset(_Tactile):
+    """From the decoded cache; `__getitems__` reads a whole batch with one gather."""
+
+    def __init__(self, samples: list[Sample], cache: FrameCache, mode: str, input_hw: tuple[int, int],
+                 train: bool = False, seed: int = 0):
+        super().__init__(samples, cache, mode, input_hw, train, seed)
+        entries = [cache.entries[s.path] for s in samples]
+        self.first_row = np.array([e.row for e in entries], np.int64)
+        self.start = np.array([e.start for e in entries], np.int64)
+        self.background_row = np.array([e.row + e.count - 1 for e in entries], np.int64)
+        self.rows = cache.rows_map()
+
+    def _batch(self, idx: list[int]) -> np.ndarray:
+        order = np.asarray(idx, np.int64)
+        frame_rows = np.stack([self.first_row[i] + self.frame_indices(i) - self.start[i] for i in idx])
+        frames = self.rows[frame_rows.ravel()].reshape(*frame_rows.shape, *self.rows.shape[1:])
+        return self.compose(frames, self.rows[self.background_row[order]], order)
+
+    def __getitems__(self, idx: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        return torch.from_numpy(self._batch(idx)), self.targets[np.asarray(idx, np.int64)]
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
+        return torch.from_numpy(self._batch([i])[0]), self.targets[i]
+
+
+class DepthDataset(_Augmented):
+    """The depth patch around the grip point → (1, s, s); target = the iteration's success flag.
+    Training rotates the patch by 180° at random: a parallel gripper grips the same either way round.
+    `cache` with arrays: read from the decoded cache; without: from the recordings."""
+
+    def __init__(self, root: Path, samples: list[Sample], side_px: int, train: bool = False, seed: int = 0,
+                 cache: FrameCache | None = None):
+        super().__init__(samples, train, seed)
+        self.root, self.side_px = Path(root), side_px
+        self.files = _FileCache(root, None)
+        self.rows = None
+        if cache is not None and cache.spec.arrays:
+            self.rows = cache.rows_map()
+            self.row_of = np.array([cache.entries[s.path].row for s in samples], np.int64)
+
+    def _input(self, i: int) -> np.ndarray:
+        if self.rows is not None:
+            return np.array(self.rows[self.row_of[i]])
+        sample = self.samples[i]
+        try:
+            patch = self.files.get(sample.path)[0]["depth/patch_m"][()]
+        except (KeyError, OSError) as exc:
+            raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
+        return depth_input(patch, self.side_px)
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
+        x = self._input(i)
+        if self.train and self.flips[i]:
+            x = x[:, ::-1, ::-1]
+        return torch.from_numpy(np.ascontiguousarray(x, np.float32)), self.targets[i]
+
+
 class _FileCache:
-    """A few open HDF5 files per process (with their background frame, read once); reset when a forked
-    worker inherits the parent's object."""
+    """A few open HDF5 files per process, each with its background resized to the input (read once);
+    reset when a forked worker inherits the parent's object."""
 
-    def __init__(self, root: Path):
-        self.root = Path(root)
+    def __init__(self, root: Path, input_hw: tuple[int, int] | None):
+        self.root, self.input_hw = Path(root), input_hw
         self._pid = -1
-        self._files: OrderedDict[str, list] = OrderedDict()
+        self._files: OrderedDict[str, tuple] = OrderedDict()
 
-    def _entry(self, rel_path: str) -> list:
+    def get(self, rel_path: str) -> tuple:
+        """(open file, resized background or None)."""
         if self._pid != os.getpid():
             self._files = OrderedDict()
             self._pid = os.getpid()
         entry = self._files.pop(rel_path, None)
         if entry is None:
-            entry = [open_iteration(self.root / rel_path), None]
+            h5 = open_iteration(self.root / rel_path)
+            background = None
+            if self.input_hw is not None:
+                background = resize_to(h5["gelsight/background"][()], self.input_hw)
+            entry = (h5, background)
             while len(self._files) >= _OPEN_FILES_PER_WORKER:
                 self._files.popitem(last=False)[1][0].close()
         self._files[rel_path] = entry
         return entry
 
-    def get(self, rel_path: str):
-        return self._entry(rel_path)[0]
-
-    def background(self, rel_path: str) -> np.ndarray:
-        entry = self._entry(rel_path)
-        if entry[1] is None:
-            entry[1] = entry[0]["gelsight/background"][()]
-        return entry[1]
-
     def __getstate__(self) -> dict:
-        return {"root": self.root, "_pid": -1, "_files": OrderedDict()}
+        return {"root": self.root, "input_hw": self.input_hw, "_pid": -1, "_files": OrderedDict()}
 
 
 def read_frames(h5, indices: np.ndarray) -> np.ndarray:
@@ -119,131 +303,12 @@ def read_frames(h5, indices: np.ndarray) -> np.ndarray:
     return np.stack([frames[int(i)] for i in unique])[inverse]
 
 
-class _ContactScan(Dataset):
-    def __init__(self, root: Path, paths: list[str]):
-        self.files = _FileCache(root)
-        self.paths = paths
-
-    def __len__(self) -> int:
-        return len(self.paths)
-
-    def __getitem__(self, i: int) -> tuple[int, int, int]:
-        h5 = self.files.get(self.paths[i])
-        frames = h5["gelsight/frames"]
-        verdict = judge_contact(frames[()], h5["gelsight/background"][()])
-        return i, int(verdict.max_contact_index), int(frames.shape[0])
-
-
-class ContactIndex:
-    """Max-contact frame per iteration path, cached as JSON (finished recordings never change)."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.entries: dict[str, list[int]] = {}
-        if self.path.exists():
-            try:
-                self.entries = {k: [int(a), int(b)] for k, (a, b) in json.loads(self.path.read_text()).items()}
-            except (ValueError, TypeError, OSError):
-                self.entries = {}  # a damaged cache is recomputed, never trusted
-
-    def ensure(self, root: Path, paths: list[str], workers: int = 0, progress=None) -> None:
-        missing = sorted({p for p in paths if p not in self.entries})
-        if not missing:
-            return
-        loader = DataLoader(_ContactScan(root, missing), batch_size=None, num_workers=workers,
-                            worker_init_fn=worker_init)
-        task = progress.add_task("max-contact frames", total=len(missing)) if progress else None
-        for i, index, n in loader:
-            self.entries[missing[int(i)]] = [int(index), int(n)]
-            if progress:
-                progress.advance(task)
-        self.save()
-
-    def save(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.entries))
-        os.replace(tmp, self.path)
-
-    def max_contact(self, path: str) -> tuple[int, int]:
-        index, n = self.entries[path]
-        return index, n
-
-
-def worker_init(_worker_id: int) -> None:
-    """One OpenCV thread per worker: the workers already use the cores."""
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
-
-
-class TactileDataset(Dataset):
-    """`mode='image'`: the max-contact frame → (3, h, w). `mode='video'`: 9 frames at equal steps up to
-    it → (9, 3, h, w). Training adds the paper's augmentation: a random intensity offset, and for video a
-    slight jitter of the selected time stamps. Randomness is seeded by (seed, epoch, item)."""
-
-    def __init__(self, root: Path, samples: list[Sample], contact: ContactIndex, mode: str,
-                 input_hw: tuple[int, int], train: bool = False, seed: int = 0):
-        self.files = _FileCache(root)
-        self.samples = samples
-        self.max_contact = [contact.max_contact(s.path) for s in samples]
-        self.mode, self.input_hw, self.train, self.seed = mode, tuple(input_hw), train, seed
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
-        sample = self.samples[i]
-        rng = np.random.default_rng((self.seed, self.epoch, i))
-        try:
-            h5 = self.files.get(sample.path)
-            index, n = self.max_contact[i]
-            background = self.files.background(sample.path)
-            if self.mode == "video":
-                idx = jittered_sequence_indices(index, n, rng) if self.train else sequence_indices(index, n)
-                x = tactile_sequence(read_frames(h5, idx), background, self.input_hw)
-            else:
-                x = tactile_input(h5["gelsight/frames"][max(index, 0)], background, self.input_hw)
-        except (KeyError, OSError) as exc:
-            raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
-        if self.train:
-            x = add_intensity_offset(x, rng)
-        return torch.from_numpy(x), torch.tensor(sample.targets, dtype=torch.long)
-
-
-class DepthDataset(Dataset):
-    """The depth patch around the grip point → (1, s, s); target = the iteration's success flag.
-    Training rotates the patch by 180° at random: a parallel gripper grips the same either way round."""
-
-    def __init__(self, root: Path, samples: list[Sample], side_px: int, train: bool = False, seed: int = 0):
-        self.files = _FileCache(root)
-        self.samples, self.side_px, self.train, self.seed = samples, side_px, train, seed
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
-        sample = self.samples[i]
-        try:
-            patch = self.files.get(sample.path)["depth/patch_m"][()]
-        except (KeyError, OSError) as exc:
-            raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
-        x = depth_input(patch, self.side_px)
-        if self.train and np.random.default_rng((self.seed, self.epoch, i)).random() < 0.5:
-            x = np.ascontiguousarray(x[:, ::-1, ::-1])
-        return torch.from_numpy(x), torch.tensor(sample.targets, dtype=torch.long)
-
-
-def make_dataset(network: str, root: Path, samples: list[Sample], contact: ContactIndex | None,
-                 input_hw: tuple[int, int], train: bool, seed: int) -> Dataset:
+def make_dataset(network: str, root: Path, samples: list[Sample], cache: FrameCache, input_hw: tuple[int, int],
+                 train: bool, seed: int) -> Dataset:
+    """The dataset for `network` over `samples`: from the decoded cache when it holds arrays."""
     if network == "depth":
-        return DepthDataset(root, samples, input_hw[0], train, seed)
-    assert contact is not None
-    return TactileDataset(root, samples, contact, "video" if network == "video" else "image", input_hw, train, seed)
+        return DepthDataset(root, samples, input_hw[0], train, seed, cache)
+    mode = "video" if network == "video" else "image"
+    if cache.spec.arrays:
+        return CachedTactileDataset(samples, cache, mode, input_hw, train, seed)
+    return TactileDataset(root, samples, cache, mode, input_hw, train, seed)

@@ -13,11 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from torch.utils.data import DataLoader
 
 from clothcli.learn import ddp
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, collect_samples, make_dataset, worker_init
+from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
 from clothcli.learn.splits import Split
 from clothcli.learn.train import labelled, partition
@@ -53,6 +52,7 @@ class ModelEval:
     names: dict[str, str]
     scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
     grip: dict[str, GripScore] = field(default_factory=dict)
+    unreadable: list[tuple[str, str]] = field(default_factory=list)  # recordings skipped (path, why)
 
     def accuracy(self, set_name: str, key: str) -> float | None:
         return next((s.accuracy for s in self.scores[set_name] if s.key == key), None)
@@ -80,7 +80,9 @@ def grip_score(probs: np.ndarray, targets: np.ndarray) -> GripScore:
 
 
 def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: int = 0, device: str = "cpu",
-                   batch: int = 32, progress=None) -> ModelEval:
+                   batch: int = 32, progress=None, use_cache: bool = True, strict: bool = False) -> ModelEval:
+    """Table II of one model. Unreadable recordings are skipped and listed in `unreadable` (`strict`: refused).
+    Torch's threads are the caller's to set (`learn.threads`)."""
     path = resolve_model_path(model_path)
     doc = load_checkpoint(path)
     check_schema(doc, schema, path)
@@ -91,20 +93,22 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
     with Catalog.open(root, create=False) as catalog:
         samples = labelled(collect_samples(catalog, schema, network))
     parts = partition(samples, Split.from_dict(doc["split"]))
-    contact = None
-    if network != "depth":
-        contact = ContactIndex(path.parent / CONTACT_INDEX_FILE)
-        contact.ensure(root, [s.path for s in parts["val"] + parts["test"]], workers, progress)
+    input_hw = tuple(doc["input_hw"])
+    prepared = prepare_samples(root, network, parts["val"] + parts["test"], input_hw, use_cache, max(workers, 1),
+                               progress, strict)
+    readable = {s.path for s in prepared.samples}
+    parts = {role: [s for s in part if role == "train" or s.path in readable] for role, part in parts.items()}
     if network == "depth":
         chance, names = {keys[0]: 0.5}, {keys[0]: "Grip success"}
     else:
         chance = {p.key: p.chance for p in schema.properties}
         names = {p.key: p.name for p in schema.properties}
     result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
-                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {})
+                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {},
+                       unreadable=prepared.unreadable)
     for set_name, role in SETS.items():
-        dataset = make_dataset(network, root, parts[role], contact, tuple(doc["input_hw"]), False, 0)
-        loader = DataLoader(dataset, batch_size=batch, num_workers=workers, worker_init_fn=worker_init)
+        dataset = make_dataset(network, root, parts[role], prepared.cache, input_hw, False, 0)
+        loader = make_loader(dataset, batch, workers if not use_cache else 0, pin_memory=torch_device.type == "cuda")
         probs, targets = predict(model, loader, torch_device, keys)
         result.scores[set_name] = score_all(probs, targets, keys, sizes)
         if network == "depth":

@@ -23,10 +23,10 @@ from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_
 from clothcli.learn.models import DEPTH_HEAD
 from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
-from clothcli.perception.contact import judge_contact
+from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
-from clothcli.store.recording import iteration_filename, open_iteration
+from clothcli.store.recording import iteration_filename, open_iteration, stored_contact
 from clothcli.store.video import decode_video_rgb, read_image_rgb
 
 CONFIDENCE_PROPERTY = "washing_method"
@@ -119,13 +119,19 @@ def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarra
                              f"{frames.shape[1:3]}; they must come from the same sensor")
     verdict = judge_contact(frames, background)
     index = max(verdict.max_contact_index, 0)
+    chosen = sequence_indices(index, len(frames)) if model.network == "video" else np.array([index])
+    return _predict_chosen(model, frames[chosen], background, source, verdict.contact, index, len(frames))
+
+
+def _predict_chosen(model: LoadedModel, chosen: np.ndarray, background: np.ndarray, source: str, contact: bool,
+                    index: int, n_frames: int) -> Prediction:
+    """The network on the frames it reads (the max-contact frame, or the 9 of the video network)."""
     if model.network == "video":
-        x = tactile_sequence(frames[sequence_indices(index, len(frames))], background, model.input_hw)[None]
+        x = tactile_sequence(chosen, background, model.input_hw)[None]
     else:
-        x = tactile_input(frames[index], background, model.input_hw)[None]
+        x = tactile_input(chosen[0], background, model.input_hw)[None]
     probs = {k: v[0] for k, v in _forward(model, x).items()}
-    return _to_prediction(model, probs, source, contact=verdict.contact, max_contact_index=index,
-                          n_frames=len(frames))
+    return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
 
 def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -144,7 +150,18 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         if model.network == "depth":
             p = float(score_patches(model, [h5["depth/patch_m"][()]])[0])
             return _to_prediction(model, {DEPTH_HEAD: np.array([1 - p, p])}, str(path))
-        return predict_frames(model, h5["gelsight/frames"][()], h5["gelsight/background"][()], str(path))
+        stored = stored_contact(h5)
+        if stored.verdict_version != VERDICT_VERSION or stored.max_contact_index < 0:
+            return predict_frames(model, h5["gelsight/frames"][()], h5["gelsight/background"][()], str(path))
+        # the recording carries the current verdict's per-frame measure: read only the frames the network uses
+        if stored.n_frames <= 0:
+            raise RecordingError(f"{path}: no GelSight frames to predict from")
+        index = stored.max_contact_index
+        chosen = sequence_indices(index, stored.n_frames) if model.network == "video" else np.array([index])
+        frames = h5["gelsight/frames"]
+        picked = np.stack([frames[int(i)] for i in chosen])
+        return _predict_chosen(model, picked, h5["gelsight/background"][()], str(path),
+                               bool(h5["verdict"].attrs["contact"]), index, stored.n_frames)
     except (KeyError, OSError) as exc:
         raise RecordingError(f"{path}: damaged recording ({exc})") from None
     finally:

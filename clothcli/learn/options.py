@@ -6,3 +6,4 @@ PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")
 COMBINE_METHODS = ("product", "mean")
+SPLIT_MODES = ("random", "icra18")

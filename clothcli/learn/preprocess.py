@@ -18,7 +18,8 @@ DEPTH_SCALE_M = 0.02  # heights per unit of network input (wrinkles are a few cm
 INTENSITY_OFFSET_MAX = 12.0 / TACTILE_SCALE  # augmentation: random offset per channel, in input units
 
 
-def _resize(image: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
+def resize_to(image: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
+    """INTER_AREA to (h, w); uint8 stays uint8, so a cache of resized frames gives the same inputs."""
     h, w = input_hw
     if image.shape[:2] == (h, w):
         return image
@@ -27,14 +28,14 @@ def _resize(image: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
 
 def tactile_input(frame: np.ndarray, background: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
     """(H, W, 3) uint8 frame and background → (3, h, w) float32 difference image."""
-    f = _resize(np.asarray(frame), input_hw).astype(np.float32)
-    b = _resize(np.asarray(background), input_hw).astype(np.float32)
+    f = resize_to(np.asarray(frame), input_hw).astype(np.float32)
+    b = resize_to(np.asarray(background), input_hw).astype(np.float32)
     return np.ascontiguousarray(((f - b) / TACTILE_SCALE).transpose(2, 0, 1))
 
 
 def tactile_sequence(frames: np.ndarray, background: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
     """(T, H, W, 3) → (T, 3, h, w)."""
-    b = _resize(np.asarray(background), input_hw)
+    b = resize_to(np.asarray(background), input_hw)
     return np.stack([tactile_input(f, b, input_hw) for f in frames])
 
 
@@ -59,4 +60,4 @@ def depth_input(patch_m: np.ndarray, side_px: int) -> np.ndarray:
         return np.zeros((1, side_px, side_px), np.float32)
     median = float(np.median(patch[known]))
     rel = np.where(known, patch - median, 0.0).astype(np.float32) / DEPTH_SCALE_M
-    return _resize(rel, (side_px, side_px))[None].astype(np.float32)
+    return resize_to(rel, (side_px, side_px))[None].astype(np.float32)

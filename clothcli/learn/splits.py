@@ -20,7 +20,7 @@ from clothcli.errors import ClothError
 
 PAPER_TEST_FRACTION = 30 / 153
 PAPER_VAL_FRACTION = 0.15
-SPLIT_MODES = ("random", "icra18")
+from clothcli.learn.options import SPLIT_MODES  # noqa: E402,F401  (the CLI shows them without numpy)
 
 
 @dataclass

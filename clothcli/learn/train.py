@@ -3,14 +3,21 @@
 Every epoch ends with a validation pass (seen garments), a row in `metrics.csv` and an atomically
 written `model.pt` carrying the config, the schema hash, the split, the metrics history, the optimizer
 and RNG states: `--resume` continues from the last finished epoch after an interruption.
+
+Before the first epoch the decoded cache is built or reused (`learn/cache.py`) and unreadable
+recordings are set aside with a warning (`strict`: refused). Torch's threads are sized beside the loader
+workers (`learn/threads.py`). On CUDA: bf16 autocast, channels-last, pinned memory, non-blocking copies.
+On CPU the run is deterministic for a seed (fixed threads, deterministic algorithms, seeded workers).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import random
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,19 +32,20 @@ from clothcli.errors import ClothError, ModelError
 from clothcli.learn import ddp
 from clothcli.learn.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
 from clothcli.learn.datasets import (
-    CONTACT_INDEX_FILE,
     MISSING,
-    ContactIndex,
+    Prepared,
     Sample,
     collect_samples,
     garment_strata,
     head_sizes,
     make_dataset,
-    worker_init,
+    make_loader,
+    prepare_samples,
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.splits import SPLIT_MODES, Split, load_split_file, make_split
+from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
 from clothcli.store.catalog import Catalog, utc_now
 
@@ -57,11 +65,15 @@ class TrainConfig:
     dropout: float = 0.5
     grad_clip: float = 10.0  # max gradient norm: eleven summed losses make early steps spiky
     seed: int = 0
-    workers: int = 2
+    workers: int | None = None  # None: 0 with the cache on CPU (a core reads ~10k cached images/s), else 2
     device: str = "auto"
     split: str = "random"
     split_file: str | None = None
     pretrained: str | None = None
+    threads: int | None = None  # torch intra-op threads; None: the policy of learn/threads.py (stored resolved)
+    cache: bool = True  # read epochs from the decoded cache (False: straight from the recordings)
+    strict: bool = False  # refuse to train when a recording is unreadable (default: skip it, with a warning)
+    amp: bool | None = None  # bf16 autocast; None: on for CUDA, off for CPU
 
     def check(self) -> None:
         if self.network not in NETWORKS:
@@ -72,8 +84,10 @@ class TrainConfig:
         for name in ("epochs", "batch"):
             if getattr(self, name) < 1:
                 raise ClothError(f"--{name} must be at least 1")
-        if self.workers < 0:
+        if self.workers is not None and self.workers < 0:
             raise ClothError("--workers must be 0 or more")
+        if self.threads is not None and self.threads < 1:
+            raise ClothError("--threads must be at least 1")
         if not self.lr > 0:
             raise ClothError("--lr must be positive")
 
@@ -84,12 +98,17 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     trained_s: float = 0.0
     counts: dict[str, int] = field(default_factory=dict)
+    unreadable: list[tuple[str, str]] = field(default_factory=list)  # skipped recordings (path, why)
+    scanned: int = 0  # recordings whose contact measure had to be computed (none stored, or an old verdict)
+    cached: int = 0  # recordings newly added to the decoded cache
+    startup_s: float = 0.0  # from the call to the first training step's loader, cache build included
+    threads: int = 0
 
 
 def split_for(catalog: Catalog, schema: Schema, config: TrainConfig) -> Split:
     if config.split_file:
         return load_split_file(config.split_file)
-    rows = catalog.iterations()
+    rows = sorted(catalog.iterations(), key=lambda r: r.path)  # not row order: parallel collection varies it
     splits = {int(g["garment_id"]): g.get("split") for g in catalog.garments()}
     return make_split(garment_strata(catalog, schema), [(r.garment_id, r.path, r.effective_valid) for r in rows],
                       config.seed, config.split, splits)
@@ -133,7 +152,7 @@ def _write_metrics(path: Path, history: list[dict[str, Any]]) -> None:
 
 
 def _loader(dataset, batch: int, workers: int, shuffle: bool, seed: int, epoch: int, env: ddp.DistEnv,
-            drop_last: bool = False) -> DataLoader:
+            drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
     sampler = None
     generator = None
     if env.enabled and shuffle:
@@ -142,14 +161,37 @@ def _loader(dataset, batch: int, workers: int, shuffle: bool, seed: int, epoch: 
         sampler.set_epoch(epoch)
     elif shuffle:
         generator = torch.Generator().manual_seed(seed * 100_003 + epoch)
-    return DataLoader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
-                      generator=generator, num_workers=workers, worker_init_fn=worker_init,
-                      drop_last=drop_last)
+    return make_loader(dataset, batch, workers, shuffle, generator, sampler, drop_last, pin_memory)
+
+
+def resolve_workers(workers: int | None, use_cache: bool, device: torch.device) -> int:
+    if workers is not None:
+        return workers
+    return 0 if use_cache and device.type == "cpu" else 2
+
+
+@contextlib.contextmanager
+def run_settings(config: TrainConfig, device: torch.device, workers: int) -> Iterator[int]:
+    """Fixed threads and, on CPU, deterministic algorithms for the run; restored afterwards."""
+    threads = thread_count(workers, config.threads)
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    benchmark = torch.backends.cudnn.benchmark
+    with torch_threads(threads):
+        if device.type == "cpu":
+            torch.use_deterministic_algorithms(True)
+        else:  # CUDA: cuDNN picks the fastest kernels (not bit-repeatable; see the README)
+            torch.backends.cudnn.benchmark = True
+        try:
+            yield threads
+        finally:
+            torch.use_deterministic_algorithms(deterministic)
+            torch.backends.cudnn.benchmark = benchmark
 
 
 def train(root: Path, out_dir: Path, config: TrainConfig, resume: bool = False, console: Console | None = None,
           schema: Schema | None = None) -> TrainResult:
     """Train `config.network` on the store at `root`; write the model and its log into `out_dir`."""
+    started = time.perf_counter()
     config.check()
     env = ddp.env_from_torchrun()
     device = ddp.resolve_device(config.device, env)
@@ -157,9 +199,15 @@ def train(root: Path, out_dir: Path, config: TrainConfig, resume: bool = False, 
     ckpt_path = out_dir / CHECKPOINT_FILE
     schema = schema or load_schema()
     previous = _previous(ckpt_path, config, resume, schema)
+    if previous and config.threads is None:  # a resumed run keeps the thread count it started with
+        config.threads = previous["config"].get("threads")
+    workers = resolve_workers(config.workers, config.cache, device)
     ddp.init(env, device)
     try:
-        return _train(root, out_dir, ckpt_path, config, previous, env, device, schema, console)
+        with run_settings(config, device, workers) as threads:
+            config.threads = threads
+            return _train(root, out_dir, ckpt_path, config, previous, env, device, schema, console, workers,
+                          started)
     finally:
         ddp.shutdown(env)
 
@@ -180,8 +228,38 @@ def _previous(ckpt_path: Path, config: TrainConfig, resume: bool, schema: Schema
     return doc
 
 
+def _prepare(root: Path, config: TrainConfig, samples: list[Sample], input_hw, env: ddp.DistEnv, workers: int,
+             console: Console | None) -> Prepared:
+    """Rank 0 builds the cache (and finds unreadable recordings); the other ranks then read what it built."""
+    # the cache build reads with processes of its own: at least 2 unless the user asked for none
+    build_workers = workers if config.workers is not None else 2
+    prepared = None
+    if env.is_main:
+        with _progress(console, True, running_metrics=False) as bar:
+            prepared = prepare_samples(root, config.network, samples, input_hw, config.cache, build_workers, bar,
+                                       config.strict)
+        report_unreadable(console, prepared.unreadable)
+    ddp.barrier(env)
+    if prepared is None:
+        prepared = prepare_samples(root, config.network, samples, input_hw, config.cache, 0, None, config.strict)
+    return prepared
+
+
+def report_unreadable(console: Console | None, unreadable: list[tuple[str, str]], limit: int = 20) -> None:
+    """One warning naming each unreadable recording that was skipped (the first `limit` of them)."""
+    if not unreadable or console is None:
+        return
+    console.print(f"[yellow]warning:[/] skipping {len(unreadable)} unreadable recording(s) (--strict stops "
+                  "instead; `clothcli data check` tells more):", highlight=False)
+    for path, why in unreadable[:limit]:
+        console.print(f"  {path}: {why}", highlight=False, markup=False)
+    if len(unreadable) > limit:
+        console.print(f"  ... and {len(unreadable) - limit} more", highlight=False)
+
+
 def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, previous: dict[str, Any] | None,
-           env: ddp.DistEnv, device: torch.device, schema: Schema, console: Console | None) -> TrainResult:
+           env: ddp.DistEnv, device: torch.device, schema: Schema, console: Console | None, workers: int,
+           started: float) -> TrainResult:
     _seed_everything(config.seed + env.rank)
     with Catalog.open(root, create=False) as catalog:
         samples = labelled(collect_samples(catalog, schema, config.network))
@@ -189,23 +267,18 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     if not samples:
         what = "iterations" if config.network == "depth" else "effectively valid iterations of labelled garments"
         raise ClothError(f"no {what} in {root}; collect and label data first")
-    parts = partition(samples, split)
+    spec = arch_spec(config.arch)
+    prepared = _prepare(root, config, samples, spec.input_hw, env, workers, console)
+    parts = partition(prepared.samples, split)
     if not parts["train"]:
         raise ClothError("the split leaves no training iterations; collect more data or check --split-file")
-    spec = arch_spec(config.arch)
     heads = head_sizes(config.network, schema)
     keys, sizes = list(heads), list(heads.values())
-
-    contact = None
-    if config.network != "depth":
-        contact = ContactIndex(out_dir / CONTACT_INDEX_FILE)
-        if env.is_main:
-            with _progress(console, True, running_metrics=False) as bar:
-                contact.ensure(root, [s.path for s in samples], config.workers, bar)
-        ddp.barrier(env)
-        contact = ContactIndex(out_dir / CONTACT_INDEX_FILE)
-    train_set = make_dataset(config.network, root, parts["train"], contact, spec.input_hw, True, config.seed)
-    val_set = make_dataset(config.network, root, parts["val"], contact, spec.input_hw, False, config.seed)
+    cache = prepared.cache
+    train_set = make_dataset(config.network, root, parts["train"], cache, spec.input_hw, True, config.seed)
+    val_set = make_dataset(config.network, root, parts["val"], cache, spec.input_hw, False, config.seed)
+    cuda = device.type == "cuda"
+    amp = cuda if config.amp is None else bool(config.amp)
 
     model = build_model(config.network, config.arch, heads, config.dropout)
     if previous:
@@ -214,7 +287,7 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
         loaded = load_pretrained_file(model, config.pretrained)
         if env.is_main and console:
             console.print(f"pretrained: {len(loaded)} tensors from {config.pretrained}")
-    model.to(device)
+    model.to(device, memory_format=torch.channels_last) if cuda else model.to(device)
     net = ddp.wrap(model, env, device)
     optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
@@ -232,38 +305,67 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     drop_last = len(train_set) > config.batch * env.world_size
     steps_per_epoch = len(_loader(train_set, config.batch, 0, True, config.seed, 0, env, drop_last))
     remaining = max(config.epochs - start_epoch, 0)
+    step = _Step(net, optimizer, keys, device, config.grad_clip, amp, cuda)
+    startup_s = time.perf_counter() - started
     with _progress(console, env.is_main) as bar:
         task = bar.add_task("train", total=steps_per_epoch * remaining, loss=0.0, acc=0.0)
         for epoch in range(start_epoch, config.epochs):
             t0 = time.perf_counter()
             train_set.set_epoch(epoch)
             bar.update(task, description=f"{config.network} epoch {epoch + 1}/{config.epochs}")
-            loader = _loader(train_set, config.batch, config.workers, True, config.seed, epoch, env, drop_last)
-            loss, acc = _train_epoch(net, optimizer, loader, keys, device, env, bar, task, config.grad_clip)
+            loader = _loader(train_set, config.batch, workers, True, config.seed, epoch, env, drop_last, cuda)
+            loss, acc = _train_epoch(step, loader, env, bar, task)
             trained_s += time.perf_counter() - t0
             row = {"epoch": epoch + 1, "seconds": round(trained_s, 2), "lr": config.lr,
                    "train_loss": round(loss, 5), "train_acc": round(acc, 5)}
             if env.is_main:
-                row.update(_validate(model, val_set, config, device, keys, sizes))
+                row.update(_validate(model, val_set, config, device, keys, sizes, workers, step))
                 history.append(row)
                 save_checkpoint(ckpt_path, _payload(model, optimizer, config, schema, split, epoch, history,
                                                     trained_s, keys, sizes, spec.input_hw, counts, root))
                 _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)
-    return TrainResult(ckpt_path, history, trained_s, counts)
+    return TrainResult(ckpt_path, history, trained_s, counts, prepared.unreadable, prepared.scanned,
+                       prepared.added, startup_s, config.threads or 0)
 
 
-def _train_epoch(net, optimizer, loader, keys, device, env, bar, task, grad_clip: float) -> tuple[float, float]:
-    net.train()
+@dataclass
+class _Step:
+    """One optimisation step on a batch: device copies, autocast, loss, backward, clipped SGD step."""
+
+    net: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    keys: list[str]
+    device: torch.device
+    grad_clip: float
+    amp: bool
+    channels_last: bool
+
+    def inputs(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.to(self.device, non_blocking=True)
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last and x.ndim == 4 else x
+
+    def autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp)
+
+    def __call__(self, x: torch.Tensor, t: torch.Tensor):
+        x, t = self.inputs(x), t.to(self.device, non_blocking=True)
+        with self.autocast():
+            out = self.net(x)
+        loss, correct, counted = masked_loss({k: v.float() for k, v in out.items()}, t, self.keys)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.grad_clip)
+        self.optimizer.step()
+        return loss, correct, counted
+
+
+def _train_epoch(step: _Step, loader, env, bar, task) -> tuple[float, float]:
+    step.net.train()
     sums = torch.zeros(3)  # loss * batches, correct, counted
     batches = 0
     for x, t in loader:
-        x, t = x.to(device, non_blocking=True), t.to(device, non_blocking=True)
-        loss, correct, counted = masked_loss(net(x), t, keys)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
-        optimizer.step()
+        loss, correct, counted = step(x, t)
         if not torch.isfinite(loss):
             raise ClothError("training diverged (loss is not finite); lower --lr")
         batches += 1
@@ -275,11 +377,13 @@ def _train_epoch(net, optimizer, loader, keys, device, env, bar, task, grad_clip
     return float(total[0] / max(batches * env.world_size, 1)), float(total[1] / max(total[2], 1))
 
 
-def _validate(model, val_set, config: TrainConfig, device, keys, sizes) -> dict[str, Any]:
+def _validate(model, val_set, config: TrainConfig, device, keys, sizes, workers: int, step: _Step
+              ) -> dict[str, Any]:
     if len(val_set) == 0:
         return {"val_loss": "", "val_acc": ""}
-    loader = DataLoader(val_set, batch_size=config.batch, num_workers=config.workers, worker_init_fn=worker_init)
-    probs, targets = predict(model, loader, device, keys)
+    loader = make_loader(val_set, config.batch, workers, pin_memory=device.type == "cuda")
+    with step.autocast():
+        probs, targets = predict(model, loader, device, keys)
     scores = score_all(probs, targets, keys, sizes)
     losses = [s.loss for s in scores if s.loss is not None]
     row: dict[str, Any] = {"val_loss": round(float(np.sum(losses)), 5) if losses else "",

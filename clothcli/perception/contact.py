@@ -12,6 +12,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+# Which verdict a recording's stored per-frame measure came from: bump it when the measure or the verdict
+# changes, and recordings judged by an older one are re-judged (once, into the training cache).
+VERDICT_VERSION = 1
 DEFAULT_DOWNSCALE = 4
 DEFAULT_PIXEL_THRESHOLD = 0.10  # relative intensity change counted as "touched"
 DEFAULT_AREA_THRESHOLD = 0.015  # touched share of the sensor that makes a frame a contact frame
@@ -61,3 +64,11 @@ def judge_contact(frames: np.ndarray, background: np.ndarray, downscale: int = D
     # latest frame among the (near-)maximal ones: the force keeps rising until the gripper stops
     index = int(np.flatnonzero(scores >= best - 1e-6)[-1])
     return ContactVerdict(best >= area_threshold, best, index, scores)
+
+
+def stored_verdict(verdict: ContactVerdict | None) -> dict:
+    """The per-frame measure a recording stores (IterationRecord fields), so training never re-scans it."""
+    if verdict is None:
+        return {}
+    return {"frame_scores": np.asarray(verdict.frame_scores, np.float32), "verdict_version": VERDICT_VERSION,
+            "max_contact_index": int(verdict.max_contact_index)}

@@ -21,7 +21,7 @@ from pathlib import Path
 from clothcli.errors import RecordingError
 from clothcli.schema import Schema
 from clothcli.store.catalog import Catalog
-from clothcli.store.recording import verify_frames
+from clothcli.store.recording import FORMAT_VERSION, verify_frames
 from clothcli.store.reindex import FileFacts, index_files, read_facts, row_mismatches, scan_recordings
 from clothcli.store.reindex import relative_path as _rel
 
@@ -44,6 +44,7 @@ class CheckReport:
     rows: int = 0
     orphans: list[FileFacts] = field(default_factory=list)  # readable files without a row, for --fix
     stray_temps: list[Path] = field(default_factory=list)
+    format_versions: dict[int, int] = field(default_factory=dict)  # recording format version → readable files
 
     def count(self, level: str) -> int:
         return sum(f.level == level for f in self.findings)
@@ -112,6 +113,12 @@ def _check_file(catalog: Catalog, report: CheckReport, rel: str, path: Path, row
     except RecordingError as exc:
         report.add(ERROR, "unreadable", rel, str(exc).removeprefix(f"{path}: "))
         return
+    version = facts.record.format_version
+    report.format_versions[version] = report.format_versions.get(version, 0) + 1
+    if version < FORMAT_VERSION:
+        report.add(INFO, "old_format", rel, f"recording format {version} (this clothcli writes {FORMAT_VERSION}): "
+                   "read as it is; its frames decode slower and its per-frame contact is computed once, into "
+                   "the training cache")
     if row is None:
         report.orphans.append(facts)
         report.add(ERROR, "orphaned", rel, f"{facts.record.iteration_id} has no catalog row; "

@@ -2,9 +2,12 @@
 
 A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place,
 so a crash leaves either the complete file or no file under the final name. Finished files are never
-rewritten. GelSight frames are stored one frame per chunk, deflate-compressed; the chunks are compressed
-by a small thread pool (zlib releases the GIL) and written with HDF5's direct chunk write, which any
-HDF5 reader decodes with the standard deflate filter.
+rewritten. GelSight frames are stored one frame per chunk and the background in one chunk, by default
+uncompressed with HDF5's Fletcher-32 checksum (format 2; the codec was chosen by measurement:
+bench/bench_codec.py and schemas/recording.md); `frame_codec="deflate"` compresses them with the
+standard deflate filter instead, by a small thread pool (zlib releases the GIL) and HDF5's direct
+chunk write. Either way any HDF5 reader reads the file without plugins. Format-1 files (deflate frames,
+a background in many small chunks, no per-frame contact measure) are still read.
 """
 
 from __future__ import annotations
@@ -24,9 +27,13 @@ from clothcli.errors import RecordingError
 from clothcli.store.durable import fsync_path
 
 FORMAT_NAME = "clothcli-iteration"
-FORMAT_VERSION = 1
-SUPPORTED_FORMAT_VERSIONS = (1,)
-DEFAULT_DEFLATE_LEVEL = 1
+FORMAT_VERSION = 2
+SUPPORTED_FORMAT_VERSIONS = (1, 2)
+# fletcher32: uncompressed with HDF5's standard Fletcher-32 checksum per chunk (damage is still detected);
+# format 2's default: 9-15x faster to read than deflate level 1 (bench/bench_codec.py, schemas/recording.md)
+FRAME_CODECS = ("fletcher32", "deflate")
+DEFAULT_FRAME_CODEC = "fletcher32"
+DEFAULT_DEFLATE_LEVEL = 1  # when frame_codec="deflate", and always in format 1
 _H5_DEFLATE = 1  # HDF5 filter id of deflate (gzip)
 _TMP_SUFFIX = ".partial"
 
@@ -61,6 +68,10 @@ class IterationRecord:
     candidates_m: np.ndarray | None = None  # float32 (N, 3): wrinkle candidates, world frame
     depth_image_m: np.ndarray | None = None  # float32 (H, W): the raw camera range image
     descent_z_m: float = float("nan")  # TCP height at the closure
+    frame_scores: np.ndarray | None = None  # float32 (T,): the contact measure of each frame (judge_contact)
+    verdict_version: int = 0  # perception.contact.VERDICT_VERSION that judged it; 0: no per-frame measure
+    max_contact_index: int = -1  # frame of maximum contact by that verdict; -1: none or not stored
+    format_version: int = FORMAT_VERSION  # the file's format version (set by the reader)
     clothcli_version: str = __version__
     attrs: dict[str, Any] = field(default_factory=dict)  # extra provenance (importer, policy, ...)
 
@@ -88,6 +99,8 @@ def _validate(rec: IterationRecord) -> None:
     if rec.background_rgb.dtype != np.uint8 or rec.background_rgb.shape != f.shape[1:]:
         if not (t == 0 and rec.background_rgb.ndim == 3):
             raise RecordingError(f"background_rgb must be uint8 {f.shape[1:]}, got {rec.background_rgb.shape}")
+    if rec.frame_scores is not None and np.asarray(rec.frame_scores).shape != (t,):
+        raise RecordingError(f"frame_scores must have shape ({t},), got {np.asarray(rec.frame_scores).shape}")
 
 
 try:  # ISA-L writes the same zlib stream as zlib at levels 1-3, about five times faster
@@ -106,9 +119,14 @@ def write_iteration(
     rec: IterationRecord,
     deflate_level: int = DEFAULT_DEFLATE_LEVEL,
     workers: int = 2,
+    frame_codec: str = DEFAULT_FRAME_CODEC,
+    format_version: int = FORMAT_VERSION,
 ) -> Path:
-    """Write `rec` to `path` atomically. Refuses to overwrite a finished file."""
+    """Write `rec` to `path` atomically. Refuses to overwrite a finished file.
+
+    `format_version=1` writes the previous layout (for compatibility tests and benchmarks only)."""
     _validate(rec)
+    layout = _Layout(frame_codec, deflate_level, format_version)
     final = Path(path)
     if final.exists():
         raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
@@ -116,7 +134,7 @@ def write_iteration(
     tmp = final.with_name(f".{final.name}.{os.getpid()}{_TMP_SUFFIX}")
     try:
         with h5py.File(tmp, "w", libver=("v110", "latest")) as h5:
-            _write_into(h5, rec, deflate_level, workers)
+            _write_into(h5, rec, layout, workers)
             h5.flush()
         fsync_path(tmp)
         os.rename(tmp, final)
@@ -127,10 +145,33 @@ def write_iteration(
     return final
 
 
-def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -> None:
+@dataclass(frozen=True)
+class _Layout:
+    """How the GelSight images are stored: format 2 (checksummed or deflate, background one chunk) or 1."""
+
+    frame_codec: str
+    level: int
+    version: int
+
+    def __post_init__(self) -> None:
+        if self.version not in SUPPORTED_FORMAT_VERSIONS:
+            raise RecordingError(f"cannot write recording format version {self.version}")
+        if self.frame_codec not in FRAME_CODECS:
+            raise RecordingError(f"frame codec {self.frame_codec!r}: choose one of {', '.join(FRAME_CODECS)}")
+
+    @property
+    def deflate(self) -> bool:
+        return self.version == 1 or self.frame_codec == "deflate"
+
+    def filters(self) -> dict[str, Any]:
+        return {"compression": "gzip", "compression_opts": self.level} if self.deflate else {"fletcher32": True}
+
+
+def _write_into(h5: h5py.File, rec: IterationRecord, layout: _Layout, workers: int) -> None:
+    level = layout.level
     h5.attrs.update({
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format_version": layout.version,
         "clothcli_version": rec.clothcli_version,
         "garment_id": int(rec.garment_id),
         "session_id": rec.session_id,
@@ -150,16 +191,22 @@ def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -
     # same one-frame chunks: HDF5 refuses a chunk larger than a fixed-size dataset.
     frames = gs.create_dataset(
         "frames", shape=rec.frames_rgb.shape, maxshape=(None, height, width, 3), dtype=np.uint8,
-        chunks=(1, max(height, 1), max(width, 1), 3), compression="gzip", compression_opts=level,
+        chunks=(1, max(height, 1), max(width, 1), 3), **layout.filters(),
     )
     frames.attrs["unit"] = "8-bit RGB"
-    if t:
+    if t and layout.deflate:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
             blobs = pool.map(lambda fr: _compress_frame(fr, level), rec.frames_rgb)
             for i, blob in enumerate(blobs):
                 frames.id.write_direct_chunk((i, 0, 0, 0), blob, filter_mask=0)
+    elif t:
+        frames[...] = rec.frames_rgb
     gs.create_dataset("time_s", data=np.asarray(rec.frame_time_s, np.float64))
-    gs.create_dataset("background", data=rec.background_rgb, compression="gzip", compression_opts=level)
+    if layout.version == 1:  # h5py's automatic chunking: 48 chunks of (120, 160, 1) at 640x480
+        gs.create_dataset("background", data=rec.background_rgb, compression="gzip", compression_opts=level)
+    else:  # one chunk: the whole no-contact frame is one read
+        bg = np.asarray(rec.background_rgb)
+        gs.create_dataset("background", data=bg, chunks=tuple(max(n, 1) for n in bg.shape), **layout.filters())
     gr = h5.create_group("gripper")
     gr.create_dataset("width_mm", data=np.asarray(rec.gripper_width_mm, np.float32))
     gr.create_dataset("force_n", data=np.asarray(rec.gripper_force_n, np.float32))
@@ -183,6 +230,11 @@ def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -
     verdict = h5.create_group("verdict")
     verdict.attrs["contact"] = bool(rec.contact)
     verdict.attrs["contact_score"] = float(rec.contact_score)
+    if layout.version >= 2:
+        verdict.attrs["max_contact_index"] = int(rec.max_contact_index)
+        verdict.attrs["verdict_version"] = int(rec.verdict_version if rec.frame_scores is not None else 0)
+        if rec.frame_scores is not None:
+            verdict.create_dataset("frame_scores", data=np.asarray(rec.frame_scores, np.float32))
 
 
 def _open(path: Path) -> h5py.File:
@@ -256,6 +308,27 @@ def verify_frames(path: str | Path, every_frame: bool = False) -> int:
         h5.close()
 
 
+@dataclass(frozen=True)
+class StoredContact:
+    """The per-frame contact measure a recording carries (format 2), and the verdict version behind it."""
+
+    verdict_version: int  # 0: none stored (format 1, or written without it)
+    max_contact_index: int
+    n_frames: int
+    frame_scores: np.ndarray | None
+
+
+def stored_contact(h5: h5py.File) -> StoredContact:
+    """Read from an open recording without decoding any frame."""
+    n = int(h5["gelsight/frames"].shape[0])
+    verdict = h5["verdict"]
+    version = int(verdict.attrs.get("verdict_version", 0))
+    scores = verdict["frame_scores"][()] if "frame_scores" in verdict else None
+    if scores is None or len(scores) != n:
+        return StoredContact(0, -1, n, None)
+    return StoredContact(version, int(verdict.attrs.get("max_contact_index", -1)), n, scores)
+
+
 def _str(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
@@ -266,6 +339,7 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
     frame_ds = gs["frames"]
     frames_rgb = frame_ds[()] if frames else np.zeros((0, *frame_ds.shape[1:]), np.uint8)
     extra = {k[2:]: (v.decode() if isinstance(v, bytes) else v) for k, v in a.items() if k.startswith("x_")}
+    contact = stored_contact(h5)
     return IterationRecord(
         garment_id=int(a["garment_id"]),
         session_id=_str(a["session_id"]),
@@ -295,6 +369,10 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
         descent_z_m=float(h5["grip"].attrs.get("descent_z_m", float("nan"))),
         clothcli_version=_str(a.get("clothcli_version", "")),
         attrs=extra,
+        frame_scores=contact.frame_scores,
+        verdict_version=contact.verdict_version,
+        max_contact_index=contact.max_contact_index,
+        format_version=int(a["format_version"]),
     )
 
 

@@ -23,7 +23,7 @@ from clothcli.errors import RecordingError
 from clothcli.importers.icra18.kinect import KinectFileError, load_kinect
 from clothcli.importers.icra18.metadata import STATUS_SUCCESS, TrialEntry
 from clothcli.importers.icra18.source import BACKGROUND_NAME, KINECT_PREFIX, VIDEO_NAME
-from clothcli.perception.contact import judge_contact
+from clothcli.perception.contact import judge_contact, stored_verdict
 from clothcli.perception.patch import PATCH_PIXELS, PATCH_SIZE_M, crop_patch
 from clothcli.perception.world_frame import GridSpec, depth_to_world_grid
 from clothcli.store.recording import IterationRecord
@@ -156,5 +156,5 @@ def convert_trial(folder: Path, who: TrialIdentity) -> IterationRecord:
         started_at=started.isoformat(timespec="milliseconds"),
         finished_at=(started + timedelta(seconds=n / DATASET_FPS)).isoformat(timespec="milliseconds"),
         fps=DATASET_FPS, candidates_m=cap.grip_points_m.astype(np.float32), depth_image_m=cap.depth_m,
-        attrs=attrs,
+        attrs=attrs, **stored_verdict(verdict),
     )

@@ -1,0 +1,398 @@
+"""The decoded training cache: what a network reads of each recording, decoded and resized once.
+
+An epoch then reads only a uint8 memory map (no HDF5 open, no decode, no resize), so a loader core feeds
+thousands of images a second. Per recording it holds, for the image network, the max-contact frame and
+the background; for the video network every frame the 9-frame selection can reach (training jitter
+included) and the background; for the depth network the network's depth input (float32). All resized to
+the network's input.
+
+Where: `DATA/cache/<kind>-<h>x<w>-<key>/` (`$CLOTHCLI_CACHE` moves it; a dataset folder that is not
+writable falls back to `~/.cache/clothcli/`). `<key>` hashes the preprocessing (cache layout, input
+size, frame window, contact-verdict version), so another preprocessing gets its own folder. Inside:
+`frames.u8` (rows of (h, w, 3) uint8) or `depth.f32`, and `index.json`: per recording its path, its
+size and modification time (finished recordings are never rewritten, so these change exactly when the
+content does), its rows, frame count and max-contact frame, or why it is unreadable. A recording that
+is new or changed is added on the next build; the rest is reused. Builds append and then replace the
+index atomically under a lock, so an interrupted build keeps what it finished and two builds never mix.
+
+The max-contact frame comes from the recording's stored per-frame contact measure (format 2, judged by
+the current `VERDICT_VERSION`); only recordings without it are judged here, once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clothcli.errors import ClothError, RecordingError
+from clothcli.learn.preprocess import depth_input, resize_to
+from clothcli.perception.contact import VERDICT_VERSION, judge_contact
+from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
+from clothcli.store.recording import open_iteration, stored_contact
+
+CACHE_LAYOUT = 1
+CACHE_ENV = "CLOTHCLI_CACHE"
+INDEX_FILE = "index.json"
+KINDS = ("image", "video", "depth")
+# the earliest frame the video selection reaches: 9 frames at up to step+1 apart, ending up to 1 frame early
+VIDEO_WINDOW_FRAMES = (SEQUENCE_LENGTH - 1) * (DEFAULT_STEP_FRAMES + 1) + 1
+_SAVE_EVERY = 256  # recordings between index saves during a build (an interrupted build keeps them)
+_READ_ERRORS = (RecordingError, KeyError, OSError, ValueError, RuntimeError, TypeError)
+
+
+def kind_of(network: str) -> str:
+    return {"tactile": "image", "video": "video", "depth": "depth"}[network]
+
+
+@dataclass(frozen=True)
+class CacheSpec:
+    """What is cached: `kind` (image / video / depth) at the network's input size. `arrays=False` keeps
+    only the index (the max-contact frame and readability), for training straight from the recordings."""
+
+    kind: str
+    input_hw: tuple[int, int]
+    arrays: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ClothError(f"cache kind {self.kind!r}: choose one of {', '.join(KINDS)}")
+
+    @classmethod
+    def for_network(cls, network: str, input_hw: tuple[int, int], arrays: bool = True) -> CacheSpec:
+        """The depth network's input is square, of the side of the arch's input height."""
+        kind = kind_of(network)
+        hw = (int(input_hw[0]), int(input_hw[0])) if kind == "depth" else (int(input_hw[0]), int(input_hw[1]))
+        return cls(kind, hw, arrays)
+
+    @property
+    def key(self) -> str:
+        doc = {"layout": CACHE_LAYOUT, "kind": self.kind, "hw": list(self.input_hw), "arrays": self.arrays,
+               "verdict": VERDICT_VERSION if self.kind != "depth" else 0,
+               "window": VIDEO_WINDOW_FRAMES if self.kind == "video" else 0}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
+
+    @property
+    def folder_name(self) -> str:
+        h, w = self.input_hw
+        return f"{self.kind}-{h}x{w}{'' if self.arrays else '-index'}-{self.key}"
+
+    @property
+    def row_shape(self) -> tuple[int, ...]:
+        h, w = self.input_hw
+        return (1, h, w) if self.kind == "depth" else (h, w, 3)
+
+    @property
+    def dtype(self) -> np.dtype:
+        return np.dtype(np.float32) if self.kind == "depth" else np.dtype(np.uint8)
+
+    @property
+    def data_file(self) -> str:
+        return "depth.f32" if self.kind == "depth" else "frames.u8"
+
+
+def cache_root(data_root: Path) -> Path:
+    """Where caches live: $CLOTHCLI_CACHE, else DATA/cache, else (read-only dataset) ~/.cache/clothcli/<id>."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    root = Path(data_root)
+    if os.access(root, os.W_OK) or not root.exists():
+        return root / "cache"
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "clothcli" / hashlib.sha256(str(root.resolve()).encode()).hexdigest()[:12]
+
+
+def stamp(path: Path) -> list[int]:
+    st = path.stat()
+    return [int(st.st_size), int(st.st_mtime_ns)]
+
+
+# ---- what one recording gives: worked out in loader worker processes ---------------------------------
+
+@dataclass
+class Prepared:
+    path: str
+    stamp: list[int] | None
+    n_frames: int = 0
+    max_contact: int = -1
+    start: int = 0  # first frame index of the cached window
+    scanned: bool = False  # the contact measure was computed here (the recording had none, or an old one)
+    arrays: np.ndarray | None = None  # rows to cache: frames of the window then the background, or depth input
+    error: str = ""
+
+
+def max_contact_of(h5) -> tuple[int, int, bool, np.ndarray | None]:
+    """(max-contact frame, frame count, scanned, all frames if they had to be decoded) of an open recording."""
+    stored = stored_contact(h5)
+    if stored.verdict_version == VERDICT_VERSION and stored.max_contact_index >= 0:
+        return stored.max_contact_index, stored.n_frames, False, None
+    frames = h5["gelsight/frames"][()]
+    verdict = judge_contact(frames, h5["gelsight/background"][()])
+    return max(verdict.max_contact_index, 0), len(frames), True, frames
+
+
+def window(kind: str, max_contact: int) -> tuple[int, int]:
+    """[first, last] frame the network can read for this max-contact frame."""
+    if kind == "video":
+        return max(0, max_contact - VIDEO_WINDOW_FRAMES), max_contact
+    return max_contact, max_contact
+
+
+def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
+    """Read (and check) what the network needs of one recording; never raises for a bad file."""
+    path = Path(root) / rel
+    try:
+        out = Prepared(rel, stamp(path))
+        with open_iteration(path) as h5:
+            if spec.kind == "depth":
+                x = depth_input(h5["depth/patch_m"][()], spec.input_hw[0])
+                out.arrays = x[None] if spec.arrays else None
+                return out
+            m, n, scanned, frames = max_contact_of(h5)
+            if n <= 0:
+                raise RecordingError(f"{rel}: no GelSight frames")
+            out.n_frames, out.max_contact, out.scanned = n, m, scanned
+            out.start, last = window(spec.kind, m)
+            ds = h5["gelsight/frames"]
+            chosen = frames[out.start:last + 1] if frames is not None else [ds[i] for i in range(out.start, last + 1)]
+            background = h5["gelsight/background"][()]
+            if spec.arrays:
+                out.arrays = np.stack([resize_to(np.asarray(f), spec.input_hw) for f in chosen]
+                                      + [resize_to(background, spec.input_hw)])
+            return out
+    except RecordingError as exc:  # already names the file
+        text = str(exc)
+        return Prepared(rel, _safe_stamp(path), error=text.split(": ", 1)[1] if text.startswith(str(path)) else text)
+    except _READ_ERRORS as exc:  # h5py: a chunk that fails its checksum or does not decode
+        return Prepared(rel, _safe_stamp(path), error=f"damaged recording ({exc})")
+
+
+def _safe_stamp(path: Path) -> list[int] | None:
+    try:
+        return stamp(path)
+    except OSError:
+        return None
+
+
+class _PrepareSet:
+    """A map-style dataset (torch's DataLoader runs it on worker processes)."""
+
+    def __init__(self, root: Path, paths: list[str], spec: CacheSpec):
+        self.root, self.paths, self.spec = Path(root), paths, spec
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int) -> Prepared:
+        return prepare(self.root, self.paths[i], self.spec)
+
+
+def _as_is(item):
+    return item
+
+
+# ---- the cache on disk --------------------------------------------------------------------------------
+
+@dataclass
+class Entry:
+    stamp: list[int] | None
+    row: int = -1  # first row in the data file
+    count: int = 0  # rows: the window's frames then the background (1 for depth)
+    n_frames: int = 0
+    max_contact: int = -1
+    start: int = 0
+    scanned: bool = False
+    error: str = ""
+
+    def to_list(self) -> list:
+        return [self.stamp, self.row, self.count, self.n_frames, self.max_contact, self.start, int(self.scanned),
+                self.error]
+
+    @classmethod
+    def from_list(cls, v: list) -> Entry:
+        return cls(v[0], int(v[1]), int(v[2]), int(v[3]), int(v[4]), int(v[5]), bool(v[6]), str(v[7]))
+
+
+@dataclass
+class BuildReport:
+    folder: Path
+    recordings: int = 0
+    reused: int = 0
+    added: int = 0
+    scanned: int = 0  # recordings whose contact measure had to be computed (no stored, current measure)
+    unreadable: list[tuple[str, str]] = field(default_factory=list)
+    bytes: int = 0
+
+
+class FrameCache:
+    """One cache folder: the index and the memory-mapped rows."""
+
+    def __init__(self, folder: Path, spec: CacheSpec):
+        self.folder, self.spec = Path(folder), spec
+        self.entries: dict[str, Entry] = {}
+        self.rows = 0
+        self._load()
+
+    @classmethod
+    def for_dataset(cls, data_root: Path, spec: CacheSpec) -> FrameCache:
+        return cls(cache_root(data_root) / spec.folder_name, spec)
+
+    @property
+    def index_path(self) -> Path:
+        return self.folder / INDEX_FILE
+
+    @property
+    def data_path(self) -> Path:
+        return self.folder / self.spec.data_file
+
+    @property
+    def row_bytes(self) -> int:
+        return int(np.prod(self.spec.row_shape)) * self.spec.dtype.itemsize
+
+    def _load(self) -> None:
+        try:
+            doc = json.loads(self.index_path.read_text())
+            if doc.get("key") != self.spec.key:
+                return
+            self.entries = {k: Entry.from_list(v) for k, v in doc["entries"].items()}
+            self.rows = int(doc["rows"])
+        except (OSError, ValueError, KeyError, TypeError, IndexError):
+            self.entries, self.rows = {}, 0  # no cache, or a damaged index: rebuilt, never trusted
+
+    def _save(self) -> None:
+        doc = {"key": self.spec.key, "kind": self.spec.kind, "input_hw": list(self.spec.input_hw),
+               "arrays": self.spec.arrays, "verdict_version": VERDICT_VERSION, "rows": self.rows,
+               "row_shape": list(self.spec.row_shape), "dtype": self.spec.dtype.name,
+               "entries": {k: e.to_list() for k, e in self.entries.items()}}
+        tmp = self.index_path.with_name(f".{INDEX_FILE}.{os.getpid()}.partial")
+        tmp.write_text(json.dumps(doc))
+        os.replace(tmp, self.index_path)
+
+    def stale(self, root: Path, paths: list[str]) -> list[str]:
+        """Paths not cached yet, or whose file changed since (a missing file counts as changed)."""
+        out = []
+        for rel in paths:
+            entry = self.entries.get(rel)
+            if entry is None or entry.stamp != _safe_stamp(Path(root) / rel):
+                out.append(rel)
+        return out
+
+    def build(self, root: Path, paths: list[str], workers: int = 0, progress=None) -> BuildReport:
+        """Add every recording of `paths` that is new or changed; reuse the rest."""
+        import torch
+        from torch.utils.data import DataLoader
+
+        from clothcli.learn.datasets import worker_init
+
+        paths = sorted(set(paths))
+        report = BuildReport(self.folder, recordings=len(paths))
+        self.folder.mkdir(parents=True, exist_ok=True)
+        with _locked(self.folder / ".lock"):
+            self._load()  # another process may have added to it while we waited
+            todo = self.stale(root, paths)
+            report.reused = len(paths) - len(todo)
+            if todo:
+                # its own generator: building a cache must not move torch's global RNG (see make_loader)
+                loader = DataLoader(_PrepareSet(root, todo, self.spec), batch_size=None, num_workers=workers,
+                                    collate_fn=_as_is, worker_init_fn=worker_init,
+                                    generator=torch.Generator().manual_seed(0))
+                what = f"cache {self.spec.kind} {self.spec.input_hw[0]}x{self.spec.input_hw[1]}"
+                task = progress.add_task(what, total=len(todo)) if progress is not None else None
+                with self._appender() as append:
+                    for done, item in enumerate(loader, 1):
+                        self._add(item, append)
+                        if progress is not None:
+                            progress.advance(task)
+                        if done % _SAVE_EVERY == 0:
+                            append.flush()
+                            self._save()
+                self._save()
+            report.added = len(todo)
+        for rel in paths:
+            entry = self.entries[rel]
+            if entry.error:
+                report.unreadable.append((rel, entry.error))
+            report.scanned += entry.scanned and rel in todo
+        report.bytes = self.rows * self.row_bytes
+        return report
+
+    @contextmanager
+    def _appender(self) -> Iterator[Any]:
+        mode = "r+b" if self.data_path.exists() else "w+b"
+        with open(self.data_path, mode) as fh:
+            fh.seek(self.rows * self.row_bytes)
+            fh.truncate()  # rows past the index are an interrupted build's: overwritten
+            try:
+                yield fh
+            finally:
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    def _add(self, item: Prepared, fh) -> None:
+        entry = Entry(item.stamp, n_frames=item.n_frames, max_contact=item.max_contact, start=item.start,
+                      scanned=item.scanned, error=item.error)
+        if item.arrays is not None and not item.error:
+            data = np.ascontiguousarray(item.arrays, self.spec.dtype)
+            assert data.shape[1:] == self.spec.row_shape, (data.shape, self.spec.row_shape)
+            fh.write(data.tobytes())
+            entry.row, entry.count = self.rows, len(data)
+            self.rows += len(data)
+        self.entries[item.path] = entry
+
+    def rows_map(self) -> np.ndarray:
+        """All rows, memory-mapped read-only (shared by forked loader workers)."""
+        shape = (self.rows, *self.spec.row_shape)
+        if self.rows == 0:
+            return np.zeros(shape, self.spec.dtype)
+        return np.memmap(self.data_path, dtype=self.spec.dtype, mode="r", shape=shape)
+
+    def disk_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.folder.glob("*") if p.is_file())
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: one builder at a time is the user's to ensure
+        yield
+        return
+    with open(path, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@dataclass(frozen=True)
+class CacheSummary:
+    folder: Path
+    kind: str
+    input_hw: tuple[int, int]
+    recordings: int
+    unreadable: int
+    bytes: int
+
+
+def existing_caches(data_root: Path) -> list[CacheSummary]:
+    """Every cache folder under the dataset's cache root (for `data cache`)."""
+    out = []
+    base = cache_root(data_root)
+    for folder in sorted(base.glob("*")) if base.is_dir() else []:
+        try:
+            doc = json.loads((folder / INDEX_FILE).read_text())
+            entries = doc["entries"].values()
+            out.append(CacheSummary(folder, str(doc["kind"]), tuple(doc["input_hw"]), len(entries),
+                                    sum(bool(e[7]) for e in entries),
+                                    sum(p.stat().st_size for p in folder.glob("*") if p.is_file())))
+        except (OSError, ValueError, KeyError, TypeError, IndexError):
+            continue
+    return out
