@@ -1,8 +1,18 @@
-"""Learning benchmarks: DataLoader throughput from the HDF5 store vs the same frames from memory,
-training steps/s of the compact networks, and inference latency per recording on CPU.
+"""Learning data path benchmarks, per core (the main process, one torch thread, no loader workers):
 
-    .venv/bin/python bench/bench_learn.py                 # a synthetic store (24 valid of 32 iterations, 320x240)
-    .venv/bin/python bench/bench_learn.py --data DIR      # an existing store (e.g. the simulated benchmark)
+1. the decoded cache's image loader at 64x80 (compact) and 224x224 (VGG) against the landed loader (format-1
+   files, read as clothcli 64d1c6a read them: open, deflate-decode the frame and the 48-chunk background,
+   resize both), measured in the same run;
+2. the direct HDF5 loader (format 2, no cache) against the same inputs already decoded in memory;
+3. the cache build, and how many recordings it had to scan for their max-contact frame (new-format
+   recordings carry it: 0);
+4. the loader feeding the compact network: training steps/s with the loader against the model alone;
+5. inference per recording (read + contact + forward, compact network, one thread).
+
+Rates are per CPU second of the benchmark's one-threaded process, so that other load on a shared
+machine does not count; the cache build is wall time with 2 workers.
+
+    .venv/bin/python bench/bench_learn.py [--size 640x480] [--items 24] [--frames 15]
 """
 
 from __future__ import annotations
@@ -11,8 +21,10 @@ import argparse
 import sys
 import tempfile
 import time
+from collections import OrderedDict
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from rich.console import Console
@@ -21,119 +33,176 @@ from torch.utils.data import DataLoader, Dataset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from clothcli.learn.datasets import (  # noqa: E402
-    ContactIndex,
-    TactileDataset,
-    collect_samples,
-    read_frames,
-    worker_init,
-)
+from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples  # noqa: E402
 from clothcli.learn.infer import LoadedModel, predict_iteration  # noqa: E402
 from clothcli.learn.metrics import masked_loss  # noqa: E402
 from clothcli.learn.models import arch_spec, build_model  # noqa: E402
-from clothcli.learn.preprocess import tactile_input, tactile_sequence  # noqa: E402
-from clothcli.perception.frames import sequence_indices  # noqa: E402
+from clothcli.learn.preprocess import tactile_input  # noqa: E402
 from clothcli.schema import load_schema  # noqa: E402
 from clothcli.store.catalog import Catalog  # noqa: E402
 from clothcli.store.recording import open_iteration  # noqa: E402
 
+BATCH = 32
+
+
+class LandedLoader(Dataset):
+    """The image loader of clothcli 64d1c6a (learn/datasets.py there), on the files it wrote (format 1): a
+    few open files per process, the full-size background read once per open file, the max-contact frame
+    read and both resized for every item. The max-contact frames are given (the landed scan is not timed)."""
+
+    def __init__(self, root: Path, paths: list[str], max_contact: list[int], input_hw):
+        self.root, self.paths, self.max_contact, self.input_hw = root, paths, max_contact, input_hw
+        self.files: OrderedDict = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int):
+        rel = self.paths[i]
+        entry = self.files.pop(rel, None)
+        if entry is None:
+            entry = [open_iteration(self.root / rel), None]
+            while len(self.files) >= 16:
+                self.files.popitem(last=False)[1][0].close()
+        self.files[rel] = entry
+        if entry[1] is None:
+            entry[1] = entry[0]["gelsight/background"][()]
+        x = tactile_input(entry[0]["gelsight/frames"][self.max_contact[i]], entry[1], self.input_hw)
+        return torch.from_numpy(x), torch.zeros(11, dtype=torch.long)
+
 
 class InMemory(Dataset):
-    """The same inputs as TactileDataset (eval mode), from frames already in memory."""
+    """The same image inputs from frames already decoded in memory (full size): preprocessing only."""
 
-    def __init__(self, ds: TactileDataset):
-        self.ds, self.items = ds, []
-        for i, s in enumerate(ds.samples):
-            with open_iteration(ds.files.root / s.path) as h5:
-                index, n = ds.max_contact[i]
-                idx = sequence_indices(index, n) if ds.mode == "video" else np.array([max(index, 0)])
-                self.items.append((read_frames(h5, idx), h5["gelsight/background"][()], s.targets))
+    def __init__(self, root: Path, paths: list[str], max_contact: list[int], input_hw):
+        self.items, self.input_hw = [], input_hw
+        for rel, m in zip(paths, max_contact, strict=True):
+            with open_iteration(root / rel) as h5:
+                self.items.append((h5["gelsight/frames"][m], h5["gelsight/background"][()]))
 
     def __len__(self) -> int:
         return len(self.items)
 
     def __getitem__(self, i: int):
-        frames, bg, targets = self.items[i]
-        x = (tactile_sequence(frames, bg, self.ds.input_hw) if self.ds.mode == "video"
-             else tactile_input(frames[0], bg, self.ds.input_hw))
-        return torch.from_numpy(x), torch.tensor(targets)
+        frame, bg = self.items[i]
+        return torch.from_numpy(tactile_input(frame, bg, self.input_hw)), torch.zeros(11, dtype=torch.long)
 
 
-def frames_per_s(ds: Dataset, frames_per_item: int, workers: int, repeats: int = 2) -> float:
+def frames_per_s(loader: DataLoader, frames_per_item: int, repeats: int = 3) -> float:
+    """Frames per CPU second of this one-threaded process (per core: on a shared machine the wall clock
+    also counts the time other processes held the core), best of `repeats`."""
     best = 0.0
     for _ in range(repeats):
-        loader = DataLoader(ds, batch_size=16, num_workers=workers, worker_init_fn=worker_init)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         n = sum(len(x) for x, _ in loader)
-        best = max(best, n * frames_per_item / (time.perf_counter() - t0))
+        best = max(best, n * frames_per_item / max(time.process_time() - t0, 1e-9))
     return best
 
 
-def steps_per_s(network: str, batch: int, keys: dict[str, int], steps: int = 8) -> float:
-    h, w = arch_spec("compact").input_hw
-    model = build_model(network, "compact", keys).train()
-    opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9)
-    x = torch.randn(batch, 9, 3, h, w) if network == "video" else torch.randn(batch, 3, h, w)
-    t = torch.stack([torch.randint(0, n, (batch,)) for n in keys.values()], 1)
-    times = []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        loss, _, _ = masked_loss(model(x), t, list(keys))
+def plain_loader(ds: Dataset) -> DataLoader:
+    return DataLoader(ds, batch_size=BATCH, num_workers=0)
+
+
+def steps_per_s(model, batches, keys: list[str], opt) -> float:
+    """Steps per CPU second (one thread, loader in this process)."""
+    n = 0
+    t0 = time.process_time()
+    for x, t in batches:
+        loss, _, _ = masked_loss(model(x), t, keys)
         opt.zero_grad()
         loss.backward()
         opt.step()
-        times.append(time.perf_counter() - t0)
-    return 1.0 / float(np.median(times[1:]))
+        n += 1
+    return n / max(time.process_time() - t0, 1e-9)
+
+
+def model_bound(train_set, heads: dict[str, int], hw, rounds: int = 4) -> tuple[float, float]:
+    """(steps/s fed by the cache loader, steps/s on batches already in memory), best of alternating rounds."""
+    keys = list(heads)
+    model = build_model("tactile", "compact", heads).train()
+    opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9)
+    steps = len(train_set) // BATCH
+    fixed = [(torch.randn(BATCH, 3, *hw), torch.zeros(BATCH, len(keys), dtype=torch.long))] * steps
+    fed = alone = 0.0
+    for _ in range(rounds):
+        alone = max(alone, steps_per_s(model, fixed, keys, opt))
+        fed = max(fed, steps_per_s(model, make_loader(train_set, BATCH, 0, shuffle=True, drop_last=True), keys, opt))
+    return fed, alone
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, help="an existing store (default: a synthetic one)")
-    parser.add_argument("--items", type=int, default=24, help="iterations to load")
+    parser.add_argument("--size", default="320x240", help="GelSight frame size WxH of the synthetic store")
+    parser.add_argument("--items", type=int, default=48, help="recordings (about 3/4 are valid)")
+    parser.add_argument("--frames", type=int, default=15, help="frames per recording")
     args = parser.parse_args()
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
     console = Console()
     schema = load_schema()
     heads = {p.key: p.n_classes for p in schema.properties}
-    with tempfile.TemporaryDirectory() as tmp:
-        root = args.data
-        if root is None:
-            from learn_store import make_learn_store
+    keys = list(heads)
+    from learn_store import make_learn_store
 
-            root = make_learn_store(Path(tmp) / "data", n_garments=4, iterations=8, n_frames=15, height=240,
-                                    width=320)
-        with Catalog.open(root, create=False) as catalog:
-            samples = collect_samples(catalog, schema, "tactile")[: args.items]
-        contact = ContactIndex(Path(tmp) / "contact_index.json")
+    garments = max(2, args.items // 8)
+    table = Table("measure", "value", title=f"learning data path per core: {width}x{height} frames, "
+                  f"{args.frames} per recording, 1 torch thread, loader in the main process")
+    with tempfile.TemporaryDirectory() as tmp:
+        kw = {"n_garments": garments, "iterations": 8, "n_frames": args.frames, "height": height, "width": width}
         t0 = time.perf_counter()
-        contact.ensure(root, [s.path for s in samples], workers=2)
-        scan_s = time.perf_counter() - t0
-        hw = arch_spec("compact").input_hw
-        table = Table("measure", "value", title=f"learning on CPU ({len(samples)} recordings, {torch.get_num_threads()}"
-                      " torch threads)")
-        table.add_row("max-contact scan (whole videos, 2 workers)", f"{len(samples) / scan_s:.1f} recordings/s")
-        for mode, per_item in (("image", 1), ("video", 9)):
-            store_ds = TactileDataset(root, samples, contact, mode, hw)
-            memory_ds = InMemory(store_ds)
-            for workers in (0, 2):
-                from_store = frames_per_s(store_ds, per_item, workers)
-                from_memory = frames_per_s(memory_ds, per_item, workers)
-                table.add_row(f"{mode} DataLoader, {workers} workers: HDF5 / memory (ratio)",
-                              f"{from_store:.0f} / {from_memory:.0f} frames/s ({from_store / from_memory:.2f})")
-        for network in ("tactile", "video"):
-            rate = steps_per_s(network, 32, heads)
-            per = 32 * (9 if network == "video" else 1)
-            table.add_row(f"train compact {network}, batch 32", f"{rate:.2f} steps/s ({rate * per:.0f} frames/s)")
+        new = make_learn_store(Path(tmp) / "new", **kw)
+        old = make_learn_store(Path(tmp) / "old", store_contact=False, format_version=1, **kw)
+        console.print(f"stores written in {time.perf_counter() - t0:.0f} s")
+        with Catalog.open(new, create=False) as catalog:
+            samples = collect_samples(catalog, schema, "tactile")
+        paths = [s.path for s in samples]
+
+        for hw in ((64, 80), (224, 224)):
+            t0 = time.perf_counter()
+            prepared = prepare_samples(new, "tactile", samples, hw, True, workers=2)
+            build_s = time.perf_counter() - t0
+            if hw == (64, 80):
+                table.add_row("cache build, format-2 store, 2 workers (recordings scanned for max contact)",
+                              f"{len(samples) / build_s:.0f} recordings/s ({prepared.scanned} scanned)")
+                old_prep = prepare_samples(old, "tactile", samples, hw, True, workers=2)
+                table.add_row("cache build, format-1 store (recordings scanned for max contact)",
+                              f"{old_prep.scanned} of {len(samples)} scanned, once")
+            mc = [prepared.cache.entries[p].max_contact for p in paths]
+            cached = frames_per_s(make_loader(make_dataset("tactile", new, samples, prepared.cache, hw, False, 0),
+                                              BATCH, 0), 1)
+            landed = frames_per_s(plain_loader(LandedLoader(old, paths, mc, hw)), 1)
+            table.add_row(f"image loader {hw[0]}x{hw[1]}: cache / landed HDF5 (ratio)",
+                          f"{cached:.0f} / {landed:.0f} frames/s ({cached / landed:.0f}x)")
+            if hw == (64, 80):
+                index = prepare_samples(new, "tactile", samples, hw, False)
+                direct = frames_per_s(make_loader(make_dataset("tactile", new, samples, index.cache, hw, False, 0),
+                                                  BATCH, 0), 1)
+                memory = frames_per_s(plain_loader(InMemory(new, paths, mc, hw)), 1)
+                table.add_row("image loader 64x80: direct HDF5 (format 2) / in memory (ratio)",
+                              f"{direct:.0f} / {memory:.0f} frames/s ({direct / memory:.2f})")
+                video = prepare_samples(new, "video", samples, hw, True, workers=2)
+                vid = frames_per_s(make_loader(make_dataset("video", new, samples, video.cache, hw, False, 0),
+                                               BATCH, 0), 9)
+                table.add_row("video loader 64x80 (9 frames per item): cache", f"{vid:.0f} frames/s")
+
+                train_set = make_dataset("tactile", new, samples, prepared.cache, hw, True, 0)
+                fed, alone = model_bound(train_set, heads, hw)
+                table.add_row("train compact tactile, batch 32: with the cache loader / model alone",
+                              f"{fed:.1f} / {alone:.1f} steps/s ({fed / alone:.2f}: the model bounds it)")
+
         for network in ("tactile", "video"):
             model = build_model(network, "compact", heads).eval()
-            loaded = LoadedModel(model, network, "compact", hw, list(heads), schema, "bench")
-            times = []
-            for s in samples[:12]:
-                t0 = time.perf_counter()
-                predict_iteration(loaded, root / s.path)
-                times.append(time.perf_counter() - t0)
-            table.add_row(f"infer compact {network}, per recording (read + contact + forward)",
-                          f"{1000 * float(np.median(times)):.0f} ms")
-        console.print(table)
+            loaded = LoadedModel(model, network, "compact", arch_spec("compact").input_hw, keys, schema, "bench")
+            for label, root in (("format 2, stored contact", new), ("format 1, contact computed", old)):
+                times = []
+                for rel in paths[:16]:
+                    t0 = time.process_time()
+                    predict_iteration(loaded, root / rel)
+                    times.append(time.process_time() - t0)
+                table.add_row(f"infer compact {network} per recording, {label} (read + contact + forward)",
+                              f"{1000 * float(np.median(times)):.1f} ms CPU")
+    console.print(table)
 
 
 if __name__ == "__main__":

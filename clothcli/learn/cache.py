@@ -9,7 +9,7 @@ the network's input.
 Where: `DATA/cache/<kind>-<h>x<w>-<key>/` (`$CLOTHCLI_CACHE` moves it; a dataset folder that is not
 writable falls back to `~/.cache/clothcli/`). `<key>` hashes the preprocessing (cache layout, input
 size, frame window, contact-verdict version), so another preprocessing gets its own folder. Inside:
-`frames.u8` (rows of (h, w, 3) uint8) or `depth.f32`, and `index.json`: per recording its path, its
+`frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its path, its
 size and modification time (finished recordings are never rewritten, so these change exactly when the
 content does), its rows, frame count and max-contact frame, or why it is unreadable. A recording that
 is new or changed is added on the next build; the rest is reused. Builds append and then replace the
@@ -38,7 +38,7 @@ from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
 from clothcli.store.recording import open_iteration, stored_contact
 
-CACHE_LAYOUT = 1
+CACHE_LAYOUT = 2  # 2: image rows channel-first (3, h, w), the network's layout: no transpose per epoch
 CACHE_ENV = "CLOTHCLI_CACHE"
 INDEX_FILE = "index.json"
 KINDS = ("image", "video", "depth")
@@ -87,7 +87,7 @@ class CacheSpec:
     @property
     def row_shape(self) -> tuple[int, ...]:
         h, w = self.input_hw
-        return (1, h, w) if self.kind == "depth" else (h, w, 3)
+        return (1, h, w) if self.kind == "depth" else (3, h, w)
 
     @property
     def dtype(self) -> np.dtype:
@@ -164,8 +164,9 @@ def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
             chosen = frames[out.start:last + 1] if frames is not None else [ds[i] for i in range(out.start, last + 1)]
             background = h5["gelsight/background"][()]
             if spec.arrays:
-                out.arrays = np.stack([resize_to(np.asarray(f), spec.input_hw) for f in chosen]
-                                      + [resize_to(background, spec.input_hw)])
+                rows = np.stack([resize_to(np.asarray(f), spec.input_hw) for f in chosen]
+                                + [resize_to(background, spec.input_hw)])
+                out.arrays = rows.transpose(0, 3, 1, 2)  # channel-first, as the network reads it
             return out
     except RecordingError as exc:  # already names the file
         text = str(exc)

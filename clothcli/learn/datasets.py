@@ -30,7 +30,7 @@ from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
 from clothcli.store.catalog import Catalog
-from clothcli.store.recording import open_iteration
+from clothcli.store.recording import RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
 _OPEN_FILES_PER_WORKER = 16
@@ -180,12 +180,12 @@ class _Tactile(_Augmented):
         return sequence_indices(m, n)
 
     def compose(self, frames: np.ndarray, backgrounds: np.ndarray, order: np.ndarray) -> np.ndarray:
-        """Resized uint8 frames (B, T, h, w, 3) and backgrounds (B, h, w, 3) of items `order` → the
-        network input (B, T, 3, h, w), or (B, 3, h, w) for the image network."""
-        x = (frames.astype(np.float32) - backgrounds[:, None].astype(np.float32)) * (1.0 / TACTILE_SCALE)
+        """Resized channel-first uint8 frames (B, T, 3, h, w) and backgrounds (B, 3, h, w) of items `order`
+        → the network input (B, T, 3, h, w), or (B, 3, h, w) for the image network (three passes)."""
+        x = np.subtract(frames, backgrounds[:, None], dtype=np.float32)
+        x *= 1.0 / TACTILE_SCALE  # a power of two: the same as tactile_input's division
         if self.train:
-            x += self.offsets[order][:, None, None, None, :]
-        x = np.ascontiguousarray(np.moveaxis(x, -1, -3))
+            x += self.offsets[order][:, None, :, None, None]
         return x if self.mode == "video" else x[:, 0]
 
 
@@ -200,12 +200,13 @@ class TactileDataset(_Tactile):
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
         sample = self.samples[i]
         try:
-            h5, background = self.files.get(sample.path)
-            frames = read_frames(h5, self.frame_indices(i))
-        except (KeyError, OSError) as exc:
+            raw, background = self.files.get(sample.path)
+            frames = [raw.frame(int(k)) for k in self.frame_indices(i)]
+        except (KeyError, OSError, ValueError) as exc:
             raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
-        resized = np.stack([resize_to(f, self.input_hw) for f in frames])
-        return torch.from_numpy(self.compose(resized[None], background[None], np.array([i]))[0]), self.targets[i]
+        resized = np.stack([resize_to(f, self.input_hw) for f in frames]).transpose(0, 3, 1, 2)
+        x = self.compose(resized[None], background.transpose(2, 0, 1)[None], np.array([i]))[0]
+        return torch.from_numpy(np.ascontiguousarray(x)), self.targets[i]
 
 
 class CachedTactileDataset(_Tactile):
@@ -253,7 +254,7 @@ class DepthDataset(_Augmented):
             return np.array(self.rows[self.row_of[i]])
         sample = self.samples[i]
         try:
-            patch = self.files.get(sample.path)[0]["depth/patch_m"][()]
+            patch = self.files.get(sample.path)[0].h5["depth/patch_m"][()]
         except (KeyError, OSError) as exc:
             raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
         return depth_input(patch, self.side_px)
@@ -266,7 +267,8 @@ class DepthDataset(_Augmented):
 
 
 class _FileCache:
-    """A few open HDF5 files per process, each with its background resized to the input (read once);
+    """A few open HDF5 files per process (as `RawChunks`: the probe pass before the first epoch has read
+    and checked every chunk this reads), each with its background resized to the input (read once);
     reset when a forked worker inherits the parent's object."""
 
     def __init__(self, root: Path, input_hw: tuple[int, int] | None):
@@ -275,32 +277,24 @@ class _FileCache:
         self._files: OrderedDict[str, tuple] = OrderedDict()
 
     def get(self, rel_path: str) -> tuple:
-        """(open file, resized background or None)."""
+        """(RawChunks of the open file, resized background or None)."""
         if self._pid != os.getpid():
             self._files = OrderedDict()
             self._pid = os.getpid()
         entry = self._files.pop(rel_path, None)
         if entry is None:
-            h5 = open_iteration(self.root / rel_path)
+            raw = RawChunks(open_iteration(self.root / rel_path))
             background = None
             if self.input_hw is not None:
-                background = resize_to(h5["gelsight/background"][()], self.input_hw)
-            entry = (h5, background)
+                background = resize_to(raw.background(), self.input_hw)
+            entry = (raw, background)
             while len(self._files) >= _OPEN_FILES_PER_WORKER:
-                self._files.popitem(last=False)[1][0].close()
+                self._files.popitem(last=False)[1][0].h5.close()
         self._files[rel_path] = entry
         return entry
 
     def __getstate__(self) -> dict:
         return {"root": self.root, "input_hw": self.input_hw, "_pid": -1, "_files": OrderedDict()}
-
-
-def read_frames(h5, indices: np.ndarray) -> np.ndarray:
-    """Frames at `indices` (any order, repeats allowed), each chunk read once. One read per frame:
-    h5py's fancy (list) indexing is ~50x slower than single-frame reads on one-frame chunks."""
-    unique, inverse = np.unique(np.asarray(indices), return_inverse=True)
-    frames = h5["gelsight/frames"]
-    return np.stack([frames[int(i)] for i in unique])[inverse]
 
 
 def make_dataset(network: str, root: Path, samples: list[Sample], cache: FrameCache, input_hw: tuple[int, int],

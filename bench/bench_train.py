@@ -1,0 +1,133 @@
+"""Training throughput at the network's input size: images/s of the loader alone (the decoded cache), of the
+model alone (synthetic batches already on the device), and of both together (the training step clothcli
+runs: bf16 autocast and channels-last on CUDA, pinned memory, non-blocking copies).
+
+    .venv/bin/python bench/bench_train.py --device cpu --arch compact               # CI size, CPU
+    .venv/bin/python bench/bench_train.py --device cuda --arch vgg19 --items 2048 --batch 64 --workers 8
+    .venv/bin/python bench/bench_train.py --startup 6616    # a 6616-iteration store: cache build, then the
+                                                            # time from `train` to its first training step
+
+On CPU the VGG figures are small (a VGG19 step at 224x224 takes seconds per image there); the figure to
+report for the paper's VGG19 is the CUDA one, on a GPU machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from rich.console import Console
+from rich.table import Table
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from clothcli.learn import ddp  # noqa: E402
+from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples  # noqa: E402
+from clothcli.learn.models import arch_spec, build_model  # noqa: E402
+from clothcli.learn.train import TrainConfig, _Step, train  # noqa: E402
+from clothcli.schema import load_schema  # noqa: E402
+from clothcli.store.catalog import Catalog  # noqa: E402
+
+
+def _rate(fn, images_per_call: int, calls: int, sync) -> float:
+    fn()  # warm-up (cuDNN autotuning, allocator)
+    sync()
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    sync()
+    return images_per_call * calls / (time.perf_counter() - t0)
+
+
+def throughput(args, console: Console) -> None:
+    from learn_store import make_learn_store
+
+    device = ddp.resolve_device(args.device, ddp.DistEnv())
+    cuda = device.type == "cuda"
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
+    schema = load_schema()
+    heads = {p.key: p.n_classes for p in schema.properties}
+    hw = arch_spec(args.arch).input_hw
+    with tempfile.TemporaryDirectory() as tmp:
+        root = make_learn_store(Path(tmp) / "data", n_garments=max(2, args.items // 8), iterations=8, n_frames=12,
+                                height=240, width=320)
+        with Catalog.open(root, create=False) as catalog:
+            samples = collect_samples(catalog, schema, "tactile")
+        prepared = prepare_samples(root, "tactile", samples, hw, True, workers=args.workers)
+        dataset = make_dataset("tactile", root, samples, prepared.cache, hw, True, 0)
+
+        def batches():
+            return make_loader(dataset, args.batch, args.workers, shuffle=True, drop_last=True, pin_memory=cuda)
+
+        model = build_model("tactile", args.arch, heads)
+        model.to(device, memory_format=torch.channels_last) if cuda else model.to(device)
+        optimizer = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9)
+        step = _Step(model, optimizer, list(heads), device, 10.0, cuda if args.amp is None else args.amp, cuda)
+        model.train()
+        steps = max(1, len(samples) // args.batch)
+
+        def loader_alone():
+            for x, _ in batches():
+                x.to(device, non_blocking=True)
+
+        x0 = torch.randn(args.batch, 3, *hw).to(device)
+        t0 = torch.zeros(args.batch, len(heads), dtype=torch.long).to(device)
+        rows = [
+            ("loader alone (cache)", _rate(loader_alone, steps * args.batch, args.rounds, sync)),
+            ("model alone (batches on the device)", _rate(lambda: step(x0, t0), args.batch, steps, sync)),
+            ("loader and model (the training step)",
+             _rate(lambda: [step(x, t) for x, t in batches()], steps * args.batch, args.rounds, sync)),
+        ]
+    table = Table("measure", "images/s", title=f"{args.arch} tactile training at {hw[0]}x{hw[1]} on {device} "
+                  f"(batch {args.batch}, {args.workers} workers, amp {step.amp}, {torch.get_num_threads()} threads)")
+    for name, value in rows:
+        table.add_row(name, f"{value:.0f}")
+    console.print(table)
+
+
+def startup(args, console: Console) -> None:
+    """A store of `args.startup` iterations (small frames): build the cache, then time train's start-up."""
+    from learn_store import make_learn_store
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        root = make_learn_store(Path(tmp) / "data", n_garments=153, iterations=-(-args.startup // 153), n_frames=6,
+                                height=24, width=32)
+        console.print(f"store: {time.perf_counter() - t0:.0f} s")
+        config = TrainConfig("tactile", epochs=1, batch=32, device="cpu", workers=2)
+        t0 = time.perf_counter()
+        first = train(root, Path(tmp) / "m1", config)
+        build_s = time.perf_counter() - t0
+        second = train(root, Path(tmp) / "m2", TrainConfig("tactile", epochs=1, batch=32, device="cpu", workers=2))
+    table = Table("measure", "value", title=f"train on a {sum(first.counts.values())}-iteration store (tactile)")
+    table.add_row("first train: cache built, then first epoch", f"{first.startup_s:.1f} s to the first step "
+                  f"({first.cached} recordings cached, {first.scanned} scanned; whole run {build_s:.0f} s)")
+    table.add_row("next train on the same store: from the call to the first training step",
+                  f"{second.startup_s:.1f} s ({second.cached} recordings cached, {second.scanned} scanned)")
+    console.print(table)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--arch", default="compact")
+    parser.add_argument("--items", type=int, default=64, help="recordings in the synthetic store")
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--workers", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--amp", action=argparse.BooleanOptionalAction, default=None)
+    parser.add_argument("--startup", type=int, default=0, help="measure train's start-up on a store this large")
+    args = parser.parse_args()
+    console = Console()
+    if args.startup:
+        startup(args, console)
+    else:
+        throughput(args, console)
+
+
+if __name__ == "__main__":
+    main()
