@@ -176,11 +176,16 @@ def main() -> None:
                           f"{cached:.0f} / {landed:.0f} frames/s ({cached / landed:.0f}x)")
             if hw == (64, 80):
                 index = prepare_samples(new, "tactile", samples, hw, False)
-                direct = frames_per_s(make_loader(make_dataset("tactile", new, samples, index.cache, hw, False, 0),
-                                                  BATCH, 0), 1)
+
+                def direct_loader(index=index, hw=hw):
+                    return make_loader(make_dataset("tactile", new, samples, index.cache, hw, False, 0), BATCH, 0)
+
                 memory = frames_per_s(plain_loader(InMemory(new, paths, mc, hw)), 1)
-                table.add_row("image loader 64x80: direct HDF5 (format 2) / in memory (ratio)",
-                              f"{direct:.0f} / {memory:.0f} frames/s ({direct / memory:.2f})")
+                cold = frames_per_s(direct_loader(), 1, repeats=1)  # every file opened: the first epoch
+                warm = frames_per_s(direct_loader(), 1)  # later epochs: the files stay open (up to 128)
+                table.add_row("image loader 64x80: direct HDF5 (format 2), first epoch / later epochs / in memory",
+                              f"{cold:.0f} / {warm:.0f} / {memory:.0f} frames/s ({cold / memory:.2f} / "
+                              f"{warm / memory:.2f})")
                 video = prepare_samples(new, "video", samples, hw, True, workers=2)
                 vid = frames_per_s(make_loader(make_dataset("video", new, samples, video.cache, hw, False, 0),
                                                BATCH, 0), 9)

@@ -6,6 +6,10 @@ runs: bf16 autocast and channels-last on CUDA, pinned memory, non-blocking copie
     .venv/bin/python bench/bench_train.py --device cuda --arch vgg19 --items 2048 --batch 64 --workers 8
     .venv/bin/python bench/bench_train.py --startup 6616    # a 6616-iteration store: cache build, then the
                                                             # time from `train` to its first training step
+    .venv/bin/python bench/bench_train.py --side-by-side /tmp/base --data SMALL   # `train tactile --epochs 5`
+        # with default threads and workers, this checkout and another (e.g. `git worktree add /tmp/base
+        # 64d1c6a`), alternating, on a store both read (format 1: made by the older one's `sim dataset
+        # --preset small`)
 
 On CPU the VGG figures are small (a VGG19 step at 224x224 takes seconds per image there); the figure to
 report for the paper's VGG19 is the CUDA one, on a GPU machine.
@@ -111,6 +115,33 @@ def startup(args, console: Console) -> None:
     console.print(table)
 
 
+def side_by_side(args, console: Console) -> None:
+    """Wall time of `clothcli train tactile --epochs 5` (defaults otherwise) from two checkouts, alternating."""
+    import os
+    import subprocess
+
+    code = "import sys; from clothcli.cli.app import main; sys.argv[0] = 'clothcli'; main()"
+    times: dict[str, list[float]] = {"this checkout": [], str(args.side_by_side): []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            for name, src in (("this checkout", None), (str(args.side_by_side), args.side_by_side)):
+                env = dict(os.environ)
+                if src is not None:
+                    env["PYTHONPATH"] = str(src)
+                env.pop("OMP_NUM_THREADS", None)
+                out = Path(tmp) / f"{len(times[name])}-{r}-{abs(hash(name))}"
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code, "--data", str(args.data), "train", "tactile", "--epochs",
+                                "5", "--out", str(out), "--device", "cpu"], env=env, check=True,
+                               stdout=subprocess.DEVNULL)
+                times[name].append(time.perf_counter() - t0)
+    table = Table("code", "wall s per run", "best", title=f"train tactile --epochs 5 on {args.data} (default threads "
+                  f"and workers; load average {os.getloadavg()[0]:.1f})")
+    for name, values in times.items():
+        table.add_row(name, " / ".join(f"{v:.1f}" for v in values), f"{min(values):.1f}")
+    console.print(table)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cpu")
@@ -121,9 +152,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--amp", action=argparse.BooleanOptionalAction, default=None)
     parser.add_argument("--startup", type=int, default=0, help="measure train's start-up on a store this large")
+    parser.add_argument("--side-by-side", type=Path, help="another checkout to time `train` against")
+    parser.add_argument("--data", type=Path, help="--side-by-side: the store to train on")
     args = parser.parse_args()
     console = Console()
-    if args.startup:
+    if args.side_by_side:
+        side_by_side(args, console)
+    elif args.startup:
         startup(args, console)
     else:
         throughput(args, console)

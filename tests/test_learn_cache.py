@@ -248,3 +248,45 @@ def test_the_cli_starts_without_torch_h5py_or_opencv(tmp_path):
             "print(sorted(m for m in heavy if m in sys.modules))")
     lines = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
     assert lines[0] == "[]" and lines[-1] == "[]"
+
+
+def test_cached_input_is_the_preprocessing_inference_uses(store):
+    """The cache's rows are the frames resized once; the input equals `tactile_input` of the raw frames."""
+    from clothcli.learn.preprocess import tactile_input
+    from clothcli.store.recording import open_iteration
+
+    samples = _samples(store)[:4]
+    prepared = prepare_samples(store, "tactile", samples, (24, 30), True)
+    ds = make_dataset("tactile", store, samples, prepared.cache, (24, 30), False, 0)
+    for i, s in enumerate(samples):
+        with open_iteration(store / s.path) as h5:
+            m = prepared.cache.entries[s.path].max_contact
+            want = tactile_input(h5["gelsight/frames"][m], h5["gelsight/background"][()], (24, 30))
+        assert np.array_equal(ds[i][0].numpy(), want)
+
+
+def test_infer_reads_the_stored_max_contact_frame_and_predicts_the_same(store):
+    from clothcli.learn.infer import LoadedModel, predict_frames, predict_iteration
+    from clothcli.learn.models import arch_spec, build_model
+    from clothcli.store.recording import read_iteration
+
+    heads = {p.key: p.n_classes for p in load_schema().properties}
+    for network in ("tactile", "video"):
+        torch.manual_seed(0)
+        model = LoadedModel(build_model(network, "compact", heads).eval(), network, "compact",
+                            arch_spec("compact").input_hw, list(heads), load_schema(), "m")
+        path = store / _samples(store)[0].path
+        rec = read_iteration(path)
+        fast, full = predict_iteration(model, path), predict_frames(model, rec.frames_rgb, rec.background_rgb)
+        assert fast.max_contact_index == full.max_contact_index == rec.max_contact_index
+        for a, b in zip(fast.properties, full.properties, strict=True):
+            assert a.probabilities == pytest.approx(b.probabilities, abs=1e-6)
+
+
+def test_data_check_says_each_files_format_version(tmp_path, capsys):
+    root = make_learn_store(tmp_path / "d", n_garments=2, iterations=2)
+    make_learn_store(tmp_path / "d", n_garments=3, iterations=1, format_version=1, order=[2])
+    assert run(["--data", str(root), "data", "check"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "recording format: version 2: 4 file(s), version 1: 1 file(s)" in out
+    assert "old_format" in out and "g0002" in out

@@ -33,7 +33,7 @@ from clothcli.store.catalog import Catalog
 from clothcli.store.recording import RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
-_OPEN_FILES_PER_WORKER = 16
+_OPEN_FILES_PER_WORKER = 128  # a file stays open across epochs (one descriptor each, no chunk cache used)
 _AUGMENT_STREAM = 0xA06
 
 
