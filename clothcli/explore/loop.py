@@ -30,7 +30,7 @@ from clothcli.explore.decision import (
     last_confident,
 )
 from clothcli.explore.policy import DepthNetPolicy
-from clothcli.learn.infer import CONFIDENCE_THRESHOLD, LoadedModel, Prediction, load_model, predict_frames
+from clothcli.learn.infer import CONFIDENCE_THRESHOLD, LoadedModel, Prediction, load_model, predict_record
 from clothcli.rig.config import DEFAULT_RIG_PATH
 from clothcli.schema import Schema, load_schema
 from clothcli.store.catalog import Catalog, make_session_id
@@ -111,8 +111,7 @@ class Trial:
 def judge_trial(rec: IterationRecord, tactile: LoadedModel, depth_score: float | None, threshold: float) -> Trial:
     prediction = None
     if rec.n_frames > 0:
-        prediction = predict_frames(tactile, rec.frames_rgb, rec.background_rgb,
-                                    f"trial {rec.iteration_index + 1}")
+        prediction = predict_record(tactile, rec, f"trial {rec.iteration_index + 1}")
     trial = Trial(rec.iteration_index, rec.outcome, bool(rec.contact), depth_score, prediction, False,
                   rec.fault_reason)
     trial.confident = is_confident(trial.view(), threshold)

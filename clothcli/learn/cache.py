@@ -316,11 +316,12 @@ class FrameCache:
                             self._save()
                 self._save()
             report.added = len(todo)
+        added = set(todo)
         for rel in paths:
             entry = self.entries[rel]
             if entry.error:
                 report.unreadable.append((rel, entry.error))
-            report.scanned += entry.scanned and rel in todo
+            report.scanned += int(entry.scanned and rel in added)
         report.bytes = self.rows * self.row_bytes
         return report
 
@@ -347,15 +348,33 @@ class FrameCache:
             self.rows += len(data)
         self.entries[item.path] = entry
 
-    def rows_map(self) -> np.ndarray:
-        """All rows, memory-mapped read-only (shared by forked loader workers)."""
-        shape = (self.rows, *self.spec.row_shape)
-        if self.rows == 0:
-            return np.zeros(shape, self.spec.dtype)
-        return np.memmap(self.data_path, dtype=self.spec.dtype, mode="r", shape=shape)
+    def rows_map(self) -> Rows:
+        """All rows, memory-mapped read-only on first use in each process (shared by forked loader
+        workers; a spawned worker maps the file itself instead of receiving a pickled copy)."""
+        return Rows(self.data_path, (self.rows, *self.spec.row_shape), self.spec.dtype)
 
     def disk_bytes(self) -> int:
         return sum(p.stat().st_size for p in self.folder.glob("*") if p.is_file())
+
+
+class Rows:
+    """A lazily opened read-only memory map of a cache's rows; indexing returns ndarrays."""
+
+    def __init__(self, path: Path, shape: tuple[int, ...], dtype: np.dtype):
+        self.path, self.shape, self.dtype = Path(path), tuple(shape), np.dtype(dtype)
+        self._map: np.ndarray | None = None
+
+    def _array(self) -> np.ndarray:
+        if self._map is None:
+            self._map = (np.zeros(self.shape, self.dtype) if self.shape[0] == 0 else
+                         np.memmap(self.path, dtype=self.dtype, mode="r", shape=self.shape))
+        return self._map
+
+    def __getitem__(self, index) -> np.ndarray:
+        return np.asarray(self._array()[index])
+
+    def __getstate__(self) -> dict:
+        return {"path": self.path, "shape": self.shape, "dtype": self.dtype, "_map": None}
 
 
 @contextmanager

@@ -134,6 +134,18 @@ def _predict_chosen(model: LoadedModel, chosen: np.ndarray, background: np.ndarr
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
 
+def predict_record(model: LoadedModel, rec, source: str) -> Prediction:
+    """A record in memory (e.g. an exploration trial just recorded): its stored max-contact frame when the
+    current verdict computed it, else the frames are judged here."""
+    stale = rec.verdict_version != VERDICT_VERSION or rec.max_contact_index < 0 or rec.n_frames == 0
+    if stale or model.network == "depth":  # (a depth model: predict_frames says so in one line)
+        return predict_frames(model, rec.frames_rgb, rec.background_rgb, source)
+    index = rec.max_contact_index
+    chosen = sequence_indices(index, rec.n_frames) if model.network == "video" else np.array([index])
+    return _predict_chosen(model, rec.frames_rgb[chosen], rec.background_rgb, source, bool(rec.contact), index,
+                           rec.n_frames)
+
+
 def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
     """Depth patches (N, P, P) heights in metres, NaN unknown → P(grip succeeds), shape (N,)."""
     if model.network != "depth":
