@@ -290,3 +290,18 @@ def test_data_check_says_each_files_format_version(tmp_path, capsys):
     out = " ".join(capsys.readouterr().out.split())
     assert "recording format: version 2: 4 file(s), version 1: 1 file(s)" in out
     assert "old_format" in out and "g0002" in out
+
+
+def test_the_cuda_step_runs_on_cpu_channels_last_and_bf16():
+    """The training step CUDA runs (channels-last model and input, bf16 autocast), exercised on the CPU."""
+    from clothcli.learn.models import build_model
+    from clothcli.learn.train import _Step
+
+    heads = {p.key: p.n_classes for p in load_schema().properties}
+    model = build_model("tactile", "compact", heads).to(memory_format=torch.channels_last).train()
+    opt = torch.optim.SGD(model.parameters(), lr=0.01)
+    step = _Step(model, opt, list(heads), torch.device("cpu"), 10.0, amp=True, channels_last=True)
+    assert step.inputs(torch.zeros(2, 3, 64, 80)).is_contiguous(memory_format=torch.channels_last)
+    before = [p.detach().clone() for p in model.parameters()]
+    loss, _, _ = step(torch.randn(4, 3, 64, 80), torch.zeros(4, len(heads), dtype=torch.long))
+    assert torch.isfinite(loss) and any(not torch.equal(a, b) for a, b in zip(before, model.parameters(), strict=True))
