@@ -1,5 +1,6 @@
 """CLI start-up: wall time of `clothcli --help` and of `clothcli data info` on a small store, each the
-minimum over repeats (the least noise a shared machine allows), as new processes the way a user runs them.
+minimum over repeats (the least noise a shared machine allows), as new processes the way a user runs them;
+wall time and the process's own CPU time (which other load on a shared machine does not inflate).
 
     .venv/bin/python bench/bench_startup.py [--repeats 15] [--against SRC]
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -35,14 +37,19 @@ def _cmd(src: Path | None, args: list[str]) -> tuple[list[str], dict]:
     return [sys.executable, "-c", code, *args], env
 
 
-def best_s(src: Path | None, args: list[str], repeats: int) -> float:
+def best_s(src: Path | None, args: list[str], repeats: int, cwd: Path) -> tuple[float, float]:
+    """(min wall s, min CPU s of the child: user + system) over `repeats` runs. `cwd` must not be a checkout:
+    `python -c` puts the working folder first on sys.path."""
     cmd, env = _cmd(src, args)
-    best = float("inf")
+    wall = cpu = float("inf")
     for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-        best = min(best, time.perf_counter() - t0)
-    return best
+        subprocess.run(cmd, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+        wall = min(wall, time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = min(cpu, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def main() -> None:
@@ -57,9 +64,10 @@ def main() -> None:
         print(f"{'command':<28}" + "".join(f"{name:>24}" for name, _ in sources))
         for label, argv in (("clothcli --help", ["--help"]), ("clothcli data info", ["--data", str(store), "data",
                                                                                      "info"])):
-            cells = [f"{best_s(src, argv, args.repeats):.3f} s" for _, src in sources]
+            cells = ["{:.3f} s ({:.3f} CPU)".format(*best_s(src, argv, args.repeats, Path(tmp))) for _, src in sources]
             print(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
-    print(f"(minimum of {args.repeats} runs each; load average now {os.getloadavg()[0]:.1f})")
+    print(f"(minimum of {args.repeats} runs each, wall and the child's CPU time; on a loaded machine the CPU "
+          f"time is the better measure; load average now {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":

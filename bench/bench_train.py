@@ -80,12 +80,18 @@ def throughput(args, console: Console) -> None:
 
         x0 = torch.randn(args.batch, 3, *hw).to(device)
         t0 = torch.zeros(args.batch, len(heads), dtype=torch.long).to(device)
-        rows = [
-            ("loader alone (cache)", _rate(loader_alone, steps * args.batch, args.rounds, sync)),
-            ("model alone (batches on the device)", _rate(lambda: step(x0, t0), args.batch, steps, sync)),
-            ("loader and model (the training step)",
-             _rate(lambda: [step(x, t) for x, t in batches()], steps * args.batch, args.rounds, sync)),
-        ]
+        best = {"loader alone (cache)": 0.0, "model alone (batches on the device)": 0.0,
+                "loader and model (the training step)": 0.0}
+        for _ in range(args.rounds):  # alternating, best of each: other load hits all three alike
+            for name, fn, images in (
+                ("loader alone (cache)", loader_alone, steps * args.batch),
+                ("model alone (batches on the device)", lambda: [step(x0, t0) for _ in range(steps)],
+                 steps * args.batch),
+                ("loader and model (the training step)", lambda: [step(x, t) for x, t in batches()],
+                 steps * args.batch),
+            ):
+                best[name] = max(best[name], _rate(fn, images, 1, sync))
+        rows = list(best.items())
     table = Table("measure", "images/s", title=f"{args.arch} tactile training at {hw[0]}x{hw[1]} on {device} "
                   f"(batch {args.batch}, {args.workers} workers, amp {step.amp}, {torch.get_num_threads()} threads)")
     for name, value in rows:
@@ -99,15 +105,18 @@ def startup(args, console: Console) -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        root = make_learn_store(Path(tmp) / "data", n_garments=153, iterations=-(-args.startup // 153), n_frames=6,
-                                height=24, width=32)
+        root = make_learn_store(Path(tmp) / "data", n_garments=-(-args.startup // 8), iterations=8, n_frames=6,
+                                height=24, width=32)  # 6616 = 827 garments x 8 iterations
         console.print(f"store: {time.perf_counter() - t0:.0f} s")
         config = TrainConfig("tactile", epochs=1, batch=32, device="cpu", workers=2)
         t0 = time.perf_counter()
         first = train(root, Path(tmp) / "m1", config)
         build_s = time.perf_counter() - t0
         second = train(root, Path(tmp) / "m2", TrainConfig("tactile", epochs=1, batch=32, device="cpu", workers=2))
-    table = Table("measure", "value", title=f"train on a {sum(first.counts.values())}-iteration store (tactile)")
+    with Catalog.open(root, create=False) as catalog:
+        total = len(catalog.iterations())
+    table = Table("measure", "value", title=f"train tactile on a {total}-iteration store "
+                  f"({sum(first.counts.values())} valid and labelled)")
     table.add_row("first train: cache built, then first epoch", f"{first.startup_s:.1f} s to the first step "
                   f"({first.cached} recordings cached, {first.scanned} scanned; whole run {build_s:.0f} s)")
     table.add_row("next train on the same store: from the call to the first training step",
@@ -131,9 +140,10 @@ def side_by_side(args, console: Console) -> None:
                 env.pop("OMP_NUM_THREADS", None)
                 out = Path(tmp) / f"{len(times[name])}-{r}-{abs(hash(name))}"
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-c", code, "--data", str(args.data), "train", "tactile", "--epochs",
-                                "5", "--out", str(out), "--device", "cpu"], env=env, check=True,
-                               stdout=subprocess.DEVNULL)
+                # cwd outside any checkout: `python -c` puts the working folder first on sys.path
+                subprocess.run([sys.executable, "-c", code, "--data", str(Path(args.data).resolve()), "train",
+                                "tactile", "--epochs", "5", "--out", str(out), "--device", "cpu"], env=env, check=True,
+                               stdout=subprocess.DEVNULL, cwd=tmp)
                 times[name].append(time.perf_counter() - t0)
     table = Table("code", "wall s per run", "best", title=f"train tactile --epochs 5 on {args.data} (default threads "
                   f"and workers; load average {os.getloadavg()[0]:.1f})")
