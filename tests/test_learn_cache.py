@@ -305,3 +305,19 @@ def test_the_cuda_step_runs_on_cpu_channels_last_and_bf16():
     before = [p.detach().clone() for p in model.parameters()]
     loss, _, _ = step(torch.randn(4, 3, 64, 80), torch.zeros(4, len(heads), dtype=torch.long))
     assert torch.isfinite(loss) and any(not torch.equal(a, b) for a, b in zip(before, model.parameters(), strict=True))
+
+
+def test_a_recording_damaged_after_the_check_is_one_line_from_a_worker(tmp_path):
+    """--no-cache reads every epoch: a file that breaks mid-run ends in one line naming it, not a traceback."""
+    root = make_learn_store(tmp_path / "d", n_garments=2, iterations=2, n_frames=30)
+    samples = _samples(root)
+    prepared = prepare_samples(root, "tactile", samples, (16, 20), False)
+    (root / samples[1].path).write_bytes(b"not any more")
+    from clothcli.errors import RecordingError
+    from clothcli.learn.datasets import make_loader
+
+    loader = make_loader(make_dataset("tactile", root, samples, prepared.cache, (16, 20), False, 0), 1, workers=1)
+    with pytest.raises(RecordingError) as info:
+        list(loader)
+    assert str(info.value).startswith(f"{root / samples[1].path}: not a readable HDF5 file")
+    assert "Traceback" not in str(info.value) and "\n" not in str(info.value)

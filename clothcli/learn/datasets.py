@@ -122,6 +122,23 @@ def _passthrough(batch):
     return batch
 
 
+class _Loader(DataLoader):
+    """A DataLoader whose worker errors about a recording reach the user as the one line they are (torch
+    re-raises them with the worker's whole traceback in the message)."""
+
+    def __iter__(self):
+        batches = super().__iter__()
+        while True:
+            try:
+                batch = next(batches)
+            except StopIteration:
+                return
+            except RecordingError as exc:
+                last = str(exc).strip().splitlines()[-1]
+                raise RecordingError(last.split("RecordingError: ", 1)[-1]) from None
+            yield batch
+
+
 def make_loader(dataset: Dataset, batch: int, workers: int, shuffle: bool = False, generator=None, sampler=None,
                 drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
     """A DataLoader; a dataset that reads whole batches (`__getitems__`) hands its batch through as is.
@@ -130,7 +147,7 @@ def make_loader(dataset: Dataset, batch: int, workers: int, shuffle: bool = Fals
     global generator, so whether a loader was made (e.g. a cache build on the first run only) would
     change the model's initialisation and dropout after it."""
     batched = hasattr(dataset, "__getitems__")
-    return DataLoader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
+    return _Loader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
                       generator=generator if generator is not None else torch.Generator().manual_seed(0),
                       num_workers=workers, worker_init_fn=worker_init, drop_last=drop_last,
                       pin_memory=pin_memory, collate_fn=_passthrough if batched else None)
