@@ -168,6 +168,8 @@ def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
                                 + [resize_to(background, spec.input_hw)])
                 out.arrays = rows.transpose(0, 3, 1, 2)  # channel-first, as the network reads it
             return out
+    except FileNotFoundError:
+        return Prepared(rel, None, error="no such recording (the catalog lists it; `clothcli data check`)")
     except RecordingError as exc:  # already names the file
         text = str(exc)
         return Prepared(rel, _safe_stamp(path), error=text.split(": ", 1)[1] if text.startswith(str(path)) else text)

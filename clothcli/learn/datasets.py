@@ -199,7 +199,8 @@ class _Tactile(_Augmented):
     def compose(self, frames: np.ndarray, backgrounds: np.ndarray, order: np.ndarray) -> np.ndarray:
         """Resized channel-first uint8 frames (B, T, 3, h, w) and backgrounds (B, 3, h, w) of items `order`
         → the network input (B, T, 3, h, w), or (B, 3, h, w) for the image network (three passes)."""
-        x = np.subtract(frames, backgrounds[:, None], dtype=np.float32)
+        x = frames.astype(np.float32)  # then in place: measured 1.5x faster than np.subtract(..., dtype=)
+        x -= backgrounds[:, None]
         x *= 1.0 / TACTILE_SCALE  # a power of two: the same as tactile_input's division
         if self.train:
             x += self.offsets[order][:, None, :, None, None]
