@@ -291,3 +291,15 @@ def test_a_truncated_tar_imports_what_precedes_the_cut_and_reports_the_rest(fx, 
     assert 0 < report.imported < len(fx.good)
     assert report.imported + report.not_imported == report.trials_listed == len(fx.trials)
     assert len(report.problems) >= report.not_imported  # every trial not imported has its row in the table
+
+
+def test_imported_recordings_carry_their_per_frame_contact_measure(fx, imported):
+    """Issue 14: imported files hold the contact measure of every frame, so training never scans them."""
+    from clothcli.perception.contact import VERDICT_VERSION, judge_contact
+
+    with Catalog.open(imported) as cat:
+        for t in fx.good:
+            rec = read_iteration(cat.iteration_path(cat.iteration(f"{session_id_for(t.cloth)}/{t.trial}")))
+            verdict = judge_contact(rec.frames_rgb, rec.background_rgb)
+            assert rec.verdict_version == VERDICT_VERSION and rec.max_contact_index == verdict.max_contact_index
+            np.testing.assert_allclose(rec.frame_scores, verdict.frame_scores)

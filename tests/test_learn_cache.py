@@ -321,3 +321,20 @@ def test_a_recording_damaged_after_the_check_is_one_line_from_a_worker(tmp_path)
         list(loader)
     assert str(info.value).startswith(f"{root / samples[1].path}: not a readable HDF5 file")
     assert "Traceback" not in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_collected_dataset_needs_no_max_contact_scan(tmp_path):
+    """Issue 14: what `collect` writes carries the measure; building the cache judges nothing."""
+    from clothcli.perception.contact import VERDICT_VERSION
+
+    root = tmp_path / "d"
+    assert run(["--data", str(root), "collect", "--garment", "1", "--iterations", "2", "--seed", "3"]) == 0
+    with Catalog.open(root, create=False) as catalog:
+        paths = [r.path for r in catalog.iterations() if r.n_frames > 0]
+    assert paths
+    cache = FrameCache.for_dataset(root, CacheSpec("video", (16, 20)))
+    report = cache.build(root, paths)
+    assert report.scanned == 0 and report.added == len(paths) and not report.unreadable
+    from clothcli.store.recording import read_iteration
+
+    assert all(read_iteration(root / p).verdict_version == VERDICT_VERSION for p in paths)
