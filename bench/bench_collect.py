@@ -89,7 +89,7 @@ def gelsight_like_frames(n: int, height: int = 480, width: int = 640) -> tuple[n
 def bench_writer(repeats: int) -> None:
     from factories import make_record
 
-    from clothcli.store.recording import DEFAULT_DEFLATE_LEVEL, write_iteration
+    from clothcli.store.recording import DEFAULT_FRAME_CODEC, write_iteration
 
     frames, background = gelsight_like_frames(25)
     rec = make_record(n_frames=1)
@@ -102,8 +102,8 @@ def bench_writer(repeats: int) -> None:
         ms, cpu_ms = _median_ms(lambda: write_iteration(next(paths), rec), repeats)
         size_mb = sum(p.stat().st_size for p in Path(tmp).glob("*.h5")) / (repeats + 1) / 1e6
     print(f"writer: {25 / (ms / 1e3):.0f} frames/s of 640x480x3 (25-frame iteration in {ms:.1f} ms, "
-          f"{cpu_ms / 25:.1f} ms CPU per frame, deflate level "
-          f"{DEFAULT_DEFLATE_LEVEL}, {size_mb:.1f} MB per file, {25 * 640 * 480 * 3 / 1e6:.1f} MB raw)  "
+          f"{cpu_ms / 25:.1f} ms CPU per frame, frame codec "
+          f"{DEFAULT_FRAME_CODEC}, {size_mb:.1f} MB per file, {25 * 640 * 480 * 3 / 1e6:.1f} MB raw)  "
           f"[target >= 300 frames/s]")
 
 
