@@ -22,6 +22,7 @@ from clothcli.store.info import GarmentSummary, dataset_summary
 data_app = typer.Typer(help="Inspect, check, reindex and import the dataset.", no_args_is_help=True)
 
 _LEVEL_STYLE = {"error": "bold red", "warning": "yellow", "info": "dim"}
+_OLD_FORMAT_ROWS = 10  # files of an older recording format listed one by one
 
 
 @contextmanager
@@ -88,8 +89,12 @@ def check_cmd(
             table = Table(title="data check", title_justify="left")
             for col in ("level", "kind", "where", "detail"):
                 table.add_column(col, overflow="fold")
-            for f in report.findings:
+            old = [f for f in report.findings if f.kind == "old_format"]
+            for f in [f for f in report.findings if f.kind != "old_format"] + old[:_OLD_FORMAT_ROWS]:
                 table.add_row(f"[{_LEVEL_STYLE[f.level]}]{f.level}[/]", f.kind, escape(f.where), escape(f.detail))
+            if len(old) > _OLD_FORMAT_ROWS:  # a whole older dataset would be thousands of rows
+                table.add_row("[dim]info[/]", "old_format", f"... and {len(old) - _OLD_FORMAT_ROWS} more file(s)",
+                              "the same: see the count per format version below")
             console.print(table)
         errors, warnings = report.count(ERROR), report.count(WARNING)
         console.print(f"{report.files} file(s), {report.rows} index row(s): {errors} error(s), {warnings} warning(s)")
