@@ -50,7 +50,9 @@ cat.create_session(session_id, 42, "collect", "test", seed=0, sensor_id="test-0"
 for i in itertools.count():
     state.update(iteration=i, frame=0)
     rec = dataclasses.replace(base, iteration_index=i)
-    path = recording.write_iteration(cat.session_dir(42, session_id) / recording.iteration_filename(i), rec)
+    # deflate: the held compressor above is the deflate codec's (the write protocol is the same for every codec)
+    path = recording.write_iteration(cat.session_dir(42, session_id) / recording.iteration_filename(i), rec,
+                                     frame_codec="deflate")
     cat.add_iteration(rec, path)
     print("indexed", i, flush=True)
 """
