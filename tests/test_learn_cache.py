@@ -5,8 +5,11 @@ unreadable recordings skipped by name (or refused with --strict), repeatable CPU
 from __future__ import annotations
 
 import csv
+import os
+import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -338,3 +341,30 @@ def test_a_collected_dataset_needs_no_max_contact_scan(tmp_path):
     from clothcli.store.recording import read_iteration
 
     assert all(read_iteration(root / p).verdict_version == VERDICT_VERSION for p in paths)
+
+
+def test_loader_workers_fork_safely_after_the_parent_used_opencv():
+    """OpenCV's idle pool in the parent used to hang a forked worker's `worker_init` (a real subprocess,
+    so that a hang is a timeout here and not a stuck suite)."""
+    code = f"""
+import sys, time
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+import cv2, numpy as np
+from clothcli.learn.datasets import make_loader
+img = np.random.default_rng(0).integers(0, 255, (960, 1280, 3), dtype=np.uint8)
+for _ in range(20):
+    cv2.GaussianBlur(img, (0, 0), 3.0)
+time.sleep(1.5)  # the pool's threads now sleep on their condition variable
+for _ in range(3):
+    assert sum(len(b) for b in make_loader(list(range(8)), 4, workers=2)) == 8
+print("ok")
+"""
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own process group: a hung worker is ended with it
+    try:
+        out, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("a loader worker hung in worker_init")
+    assert out.strip() == "ok", err

@@ -290,9 +290,8 @@ class FrameCache:
     def build(self, root: Path, paths: list[str], workers: int = 0, progress=None) -> BuildReport:
         """Add every recording of `paths` that is new or changed; reuse the rest."""
         import torch
-        from torch.utils.data import DataLoader
 
-        from clothcli.learn.datasets import worker_init
+        from clothcli.learn.datasets import Loader, worker_init
 
         paths = sorted(set(paths))
         report = BuildReport(self.folder, recordings=len(paths))
@@ -303,9 +302,9 @@ class FrameCache:
             report.reused = len(paths) - len(todo)
             if todo:
                 # its own generator: building a cache must not move torch's global RNG (see make_loader)
-                loader = DataLoader(_PrepareSet(root, todo, self.spec), batch_size=None, num_workers=workers,
-                                    collate_fn=_as_is, worker_init_fn=worker_init,
-                                    generator=torch.Generator().manual_seed(0))
+                loader = Loader(_PrepareSet(root, todo, self.spec), batch_size=None, num_workers=workers,
+                                collate_fn=_as_is, worker_init_fn=worker_init,
+                                generator=torch.Generator().manual_seed(0))
                 what = f"cache {self.spec.kind} {self.spec.input_hw[0]}x{self.spec.input_hw[1]}"
                 task = progress.add_task(what, total=len(todo)) if progress is not None else None
                 with self._appender() as append:

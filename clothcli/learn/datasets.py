@@ -122,12 +122,25 @@ def _passthrough(batch):
     return batch
 
 
-class _Loader(DataLoader):
-    """A DataLoader whose worker errors about a recording reach the user as the one line they are (torch
-    re-raises them with the worker's whole traceback in the message)."""
+class Loader(DataLoader):
+    """A DataLoader whose workers fork safely beside OpenCV, and whose worker errors about a recording reach
+    the user as the one line they are (torch re-raises them with the worker's whole traceback in the message).
+
+    OpenCV's idle pool threads wait on a condition variable; a forked worker that sets its own thread count
+    (`worker_init`) destroys its copy of that variable and waits forever for waiters that did not fork
+    with it (seen as a hung training after the parent had used OpenCV). The pool is stopped while the
+    workers fork and restarted after."""
 
     def __iter__(self):
-        batches = super().__iter__()
+        if self.num_workers > 0:
+            before = cv2.getNumThreads()
+            cv2.setNumThreads(1)  # joins the pool's threads
+            try:
+                batches = super().__iter__()
+            finally:
+                cv2.setNumThreads(before)
+        else:
+            batches = super().__iter__()
         while True:
             try:
                 batch = next(batches)
@@ -147,7 +160,7 @@ def make_loader(dataset: Dataset, batch: int, workers: int, shuffle: bool = Fals
     global generator, so whether a loader was made (e.g. a cache build on the first run only) would
     change the model's initialisation and dropout after it."""
     batched = hasattr(dataset, "__getitems__")
-    return _Loader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
+    return Loader(dataset, batch_size=batch, shuffle=shuffle and sampler is None, sampler=sampler,
                       generator=generator if generator is not None else torch.Generator().manual_seed(0),
                       num_workers=workers, worker_init_fn=worker_init, drop_last=drop_last,
                       pin_memory=pin_memory, collate_fn=_passthrough if batched else None)
