@@ -75,6 +75,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         if not finished:
             proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=60)
+        finished = finished or proc.returncode == 0  # it may complete between poll() and the kill
         assert finished or proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
         proc.stderr.close()
         session_id, done = _check_intact(root)
