@@ -1,17 +1,16 @@
 """A collection session on one garment: set-up, the iteration loop, resume, and the stop rules.
 
-Each iteration's file is written atomically and then indexed, in that order, so a crash at any moment
-leaves finished files only; a file that was finished but not yet indexed when the process died is
-indexed when the session is resumed (`reconcile_session`), and stray temporary files of a dead writer
-are removed then. Randomness: the session seed seeds the rig (simulated devices re-seed per
-iteration from it) and each iteration's candidate choice (`iteration_rng`), so iteration k of a resumed
-session is iteration k of an uninterrupted one.
+Each iteration enters the store through the catalog's one commit (file fsynced and renamed into place,
+then the row committed), so a crash at any moment leaves finished files only; a file that was finished
+but not yet indexed when the process died is indexed when the session is resumed (`reconcile_session`),
+and stray temporary files of a dead writer are removed then. Randomness: the session seed seeds the rig
+(simulated devices re-seed per iteration from it) and each iteration's candidate choice (`iteration_rng`),
+so iteration k of a resumed session is iteration k of an uninterrupted one.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,19 +21,19 @@ import numpy as np
 
 from clothcli.collect.policies import GripPolicy, policy_by_name
 from clothcli.collect.procedure import IterationContext, PerceptionSettings, recover, run_iteration
-from clothcli.errors import ClothError, DeviceError, RecordingError
+from clothcli.errors import ClothError, DeviceError
 from clothcli.rig.config import DEFAULT_RIG_PATH, RigConfig, load_rig
 from clothcli.rig.registry import Rig, build_rig
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog, make_session_id
-from clothcli.store.durable import fsync_path
+from clothcli.store.check import settle_temp
 from clothcli.store.recording import (
     IterationRecord,
     frame_count,
     is_partial,
     iteration_filename,
     read_iteration,
-    write_iteration,
+    write_iteration_file,
 )
 
 CHOICE_STREAM = 0xC0_11EC7  # separates the candidate choice from the simulator's streams
@@ -200,17 +199,17 @@ def resume_plan(catalog: Catalog, session_id: str, garment_id: int, iterations: 
 
 
 def reconcile_session(catalog: Catalog, garment_id: int, session_id: str) -> int:
-    """Index finished files of the session that lack a row (killed between rename and insert); drop stray
-    temporary files. Returns how many files were indexed."""
+    """Index finished files of the session that lack a row (killed between the rename and the COMMIT) and
+    settle dead writers' temporary files (store/check.py: `settle_temp`). Returns how many files were indexed."""
     folder = catalog.session_dir(garment_id, session_id)
     if not folder.is_dir():
         return 0
+    for path in sorted(folder.iterdir()):
+        if is_partial(path):
+            settle_temp(catalog, path)
     indexed = {row.iteration_index for row in catalog.iterations(session_id=session_id)}
     added = 0
     for path in sorted(folder.iterdir()):
-        if is_partial(path):
-            path.unlink(missing_ok=True)  # a dead writer's; the session is ours now
-            continue
         if path.suffix != ".h5" or path.name.startswith("."):
             continue
         rec = read_iteration(path, frames=False)
@@ -221,32 +220,9 @@ def reconcile_session(catalog: Catalog, garment_id: int, session_id: str) -> int
 
 
 def store_iteration(catalog: Catalog, rec: IterationRecord) -> Path:
-    """Write the file and index it as one step: a crash leaves both or neither (up to a commit's instant).
-
-    The file is written (fsynced) under a temporary name first; then, inside one catalog transaction
-    that already holds the write lock, the row is inserted, the file renamed to its final name, and the
-    transaction committed. Waiting for the lock (other collecting processes) happens before anything is
-    visible; only the commit itself lies between the rename and the row being durable, and a file left
-    without its row by a crash at exactly that instant is indexed by `reconcile_session` on resume.
-    """
-    folder = catalog.session_dir(rec.garment_id, rec.session_id)
-    final = folder / iteration_filename(rec.iteration_index)
-    if final.exists():
-        raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
-    staged = folder / f".{final.name}.{os.getpid()}.staged.partial"
-    write_iteration(staged, rec)
-    try:
-        catalog.conn.execute("BEGIN IMMEDIATE")  # busy timeout applies: waits for other writers here
-        try:
-            catalog.add_iteration(rec, final)
-            os.rename(staged, final)
-        except BaseException:
-            catalog.conn.execute("ROLLBACK")
-            raise
-        catalog.conn.execute("COMMIT")
-    finally:
-        staged.unlink(missing_ok=True)
-    fsync_path(folder)
+    """Write the iteration's file and index it through the store's one commit (`Catalog.commit_iteration`)."""
+    final = catalog.session_dir(rec.garment_id, rec.session_id) / iteration_filename(rec.iteration_index)
+    catalog.commit_iteration(rec, final, lambda tmp: write_iteration_file(tmp, rec))
     return final
 
 

@@ -6,7 +6,6 @@ checkpoint intact. Read with `torch.load(weights_only=True)`: a model file from 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +13,7 @@ import torch
 
 from clothcli.errors import ModelError
 from clothcli.schema import Schema
-from clothcli.store.durable import fsync_path
+from clothcli.store import durable
 
 FORMAT_NAME = "clothcli-model"
 FORMAT_VERSION = 1
@@ -22,18 +21,8 @@ CHECKPOINT_FILE = "model.pt"
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
-    final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.{os.getpid()}.partial")
-    try:
-        torch.save({"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **payload}, tmp)
-        fsync_path(tmp)
-        os.replace(tmp, final)
-        fsync_path(final.parent)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return final
+    doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, **payload}
+    return durable.atomic_write(path, lambda tmp: torch.save(doc, tmp))
 
 
 def resolve_model_path(path: str | Path) -> Path:

@@ -25,6 +25,7 @@ from clothcli.learn.preprocess import add_intensity_offset, depth_input, tactile
 from clothcli.perception.contact import judge_contact
 from clothcli.perception.frames import jittered_sequence_indices, sequence_indices
 from clothcli.schema import Schema
+from clothcli.store import durable
 from clothcli.store.catalog import Catalog
 from clothcli.store.recording import open_iteration
 
@@ -160,10 +161,7 @@ class ContactIndex:
         self.save()
 
     def save(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.entries))
-        os.replace(tmp, self.path)
+        durable.write_text(self.path, json.dumps(self.entries))
 
     def max_contact(self, path: str) -> tuple[int, int]:
         index, n = self.entries[path]

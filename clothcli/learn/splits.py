@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from clothcli.errors import ClothError
+from clothcli.store import durable
 
 PAPER_TEST_FRACTION = 30 / 153
 PAPER_VAL_FRACTION = 0.15
@@ -62,7 +63,7 @@ class Split:
             raise ClothError(f"split: missing or malformed field ({exc})") from None
 
     def save(self, path: Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
+        durable.write_text(path, json.dumps(self.to_dict(), indent=1))
 
 
 def load_split_file(path: str | Path) -> Split:

@@ -8,7 +8,7 @@ and RNG states: `--resume` continues from the last finished epoch after an inter
 from __future__ import annotations
 
 import csv
-import os
+import io
 import random
 import time
 from dataclasses import asdict, dataclass, field
@@ -39,6 +39,7 @@ from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_al
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.splits import SPLIT_MODES, Split, load_split_file, make_split
 from clothcli.schema import Schema, load_schema
+from clothcli.store import durable
 from clothcli.store.catalog import Catalog, utc_now
 
 METRICS_FILE = "metrics.csv"
@@ -124,12 +125,11 @@ def _progress(console: Console | None, enabled: bool, running_metrics: bool = Tr
 
 def _write_metrics(path: Path, history: list[dict[str, Any]]) -> None:
     """The whole history, rewritten atomically: after a resume the log holds each epoch exactly once."""
-    tmp = path.with_suffix(".csv.partial")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(history[-1]))
-        writer.writeheader()
-        writer.writerows(history)
-    os.replace(tmp, path)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(history[-1]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(history)
+    durable.write_text(path, buf.getvalue())
 
 
 def _loader(dataset, batch: int, workers: int, shuffle: bool, seed: int, epoch: int, env: ddp.DistEnv,

@@ -28,6 +28,7 @@ from clothcli.rig.config import DeviceSpec
 from clothcli.rig.params import DeviceParams
 from clothcli.rig.protocols import DeviceInfo, TactileFrame
 from clothcli.rig.registry import RigContext, register
+from clothcli.store import durable
 
 # OpenCV's own warnings (e.g. for a missing /dev/video*) would duplicate the one clear line this driver gives
 cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
@@ -275,12 +276,11 @@ def load_background(path: Path, frame_hw: tuple[int, int] | None) -> np.ndarray:
 
 
 def save_background(path: Path, background_rgb: np.ndarray) -> None:
-    """Write the background PNG atomically (temporary name, then rename), so a failed write loses nothing."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), cv2.cvtColor(background_rgb, cv2.COLOR_RGB2BGR)):
-        raise DeviceError(f"cannot write the GelSight background to {path}")
-    tmp.replace(path)
+    """Write the background PNG durably (store/durable.py), so a failed write loses nothing."""
+    ok, png = cv2.imencode(".png", cv2.cvtColor(background_rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise DeviceError(f"cannot encode the GelSight background for {path}")
+    durable.write_bytes(path, png.tobytes())
 
 
 def parse_gelsight_config(spec: DeviceSpec, rig_path: str) -> GelSightConfig:

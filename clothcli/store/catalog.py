@@ -16,8 +16,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from clothcli.errors import CatalogError
+from clothcli.errors import CatalogError, RecordingError
 from clothcli.schema import Schema
+from clothcli.store import durable
 
 CATALOG_VERSION = 1
 CATALOG_FILENAME = "catalog.sqlite"
@@ -323,20 +324,82 @@ class Catalog:
     def add_iteration(self, rec: Any, path: Path, n_frames: int | None = None) -> int:
         """Index a finished iteration file (an IterationRecord and where it lies). Idempotent by path.
 
-        `n_frames` is for a record read without its frames (reindex); by default `rec.n_frames`.
+        For files already in place (reindex, `--fix`, a resumed import); new iterations enter the store
+        through `commit_iteration`. `n_frames` is for a record read without its frames; by default
+        `rec.n_frames`.
         """
-        rel = str(Path(path).resolve().relative_to(self.root.resolve()))
+        rel = self._relative(path)
         self._write(
             "INSERT OR IGNORE INTO iterations(session_id, iteration_index, garment_id, path, contact, contact_score, "
             "outcome, n_frames, sensor_id, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (rec.session_id, int(rec.iteration_index), int(rec.garment_id), rel, int(bool(rec.contact)),
-             float(rec.contact_score), rec.outcome, int(rec.n_frames if n_frames is None else n_frames),
-             rec.sensor_id, rec.started_at, rec.finished_at),
+            _iteration_values(rec, rel, n_frames),
         )
         row = self.conn.execute("SELECT id FROM iterations WHERE path = ?", (rel,)).fetchone()
         if row is None:  # the insert was ignored: SESSION/INDEX is taken by another file
             raise CatalogError(f"iteration {rec.iteration_id} is already indexed for another file than {rel}")
         return int(row[0])
+
+    def commit_iteration(self, rec: Any, final: Path, write: Any = None, staged: Path | None = None,
+                         n_frames: int | None = None) -> int:
+        """The one way a new iteration enters the store (collect, explore, import): its file and its row.
+
+        The protocol: the file is written under its temporary name and fsynced (`write(temp)`, or a file a
+        worker already `staged`), the write lock is taken (waiting for other writers happens here, while
+        the temporary name says a live process owns it), the row is inserted, the file renamed into place
+        and its folder fsynced, and only then the transaction is committed. So a crash leaves nothing, a
+        temporary file of a dead writer, or a finished file without a row (`--resume` and `data check
+        --fix` index it); never a row without its file. A failed COMMIT is rolled back; the finished file
+        stays for `--fix` to index. Returns the row id.
+        """
+        final = Path(final)
+        if final.exists():
+            raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
+        rel = self._relative(final)
+        if staged is None:
+            staged = durable.stage(final, write)
+        try:
+            _retry(lambda: self.conn.execute("BEGIN IMMEDIATE"))  # the busy timeout applies: other writers
+            try:
+                cur = self.conn.execute(
+                    "INSERT INTO iterations(session_id, iteration_index, garment_id, path, contact, contact_score,"
+                    " outcome, n_frames, sensor_id, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    _iteration_values(rec, rel, n_frames))
+                durable.fault_point("inserted")
+                durable.publish(staged, final, replace=False)
+            except sqlite3.IntegrityError:
+                self._rollback()
+                raise CatalogError(f"iteration {rec.iteration_id} is already indexed (for another file than "
+                                   f"{rel}, or its session is unknown)") from None
+            except FileExistsError:
+                self._rollback()
+                raise RecordingError(f"{final} exists; finished iteration files are never rewritten") from None
+            except BaseException:
+                self._rollback()
+                raise
+            try:
+                durable.fault_point("commit")
+                self.conn.execute("COMMIT")
+            except BaseException as exc:
+                self._rollback()
+                if not isinstance(exc, (sqlite3.Error, OSError)):
+                    raise
+                raise CatalogError(f"{rel}: the catalog refused to commit its row ({exc}); the file is kept, "
+                                   "`clothcli data check --fix` indexes it") from None
+            durable.fault_point("committed")
+            return int(cur.lastrowid)
+        finally:
+            staged.unlink(missing_ok=True)  # still there only if it was never published
+
+    def _rollback(self) -> None:
+        """End a failed transaction (a failed COMMIT can leave it open, holding the write lock)."""
+        if self.conn.in_transaction:
+            try:
+                self.conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass  # SQLite rolled it back itself
+
+    def _relative(self, path: Path) -> str:
+        return str(Path(path).resolve().relative_to(self.root.resolve()))
 
     def update_iteration_index(self, iteration_id: int, rec: Any, n_frames: int) -> None:
         """Make an index row agree with its file (the file is the truth); its id, and so its reviews, stay."""
@@ -444,6 +507,12 @@ class Catalog:
     def review_history(self, iteration_id: int) -> list[dict[str, Any]]:
         return [dict(r) for r in self.conn.execute(
             "SELECT * FROM reviews WHERE iteration_id = ? ORDER BY id", (int(iteration_id),))]
+
+
+def _iteration_values(rec: Any, rel: str, n_frames: int | None) -> tuple:
+    return (rec.session_id, int(rec.iteration_index), int(rec.garment_id), rel, int(bool(rec.contact)),
+            float(rec.contact_score), rec.outcome, int(rec.n_frames if n_frames is None else n_frames),
+            rec.sensor_id, rec.started_at, rec.finished_at)
 
 
 def _iter_row(r: sqlite3.Row) -> IterationRow:

@@ -6,27 +6,27 @@ catalog that fails SQLite's own check.
 
 Warnings (exit zero): a temporary `.*.partial` file left by a writer that died (SIGKILL, power loss).
 A crash is allowed to leave one, it never sits under a final name and nothing reads it, so it is not
-damage; `--fix` removes it. A temporary file whose writer is still alive is a write in progress and is
-left alone. Labels made under another schema hash are also a warning: they are kept but not used.
+damage; `--fix` removes it, or, when a row claims its missing final file (a power loss under an older
+clothcli, which committed before the rename was on the disk), puts it in place. A temporary file whose
+writer is still alive is a write in progress and is left alone. Labels made under another schema hash
+are also a warning: they are kept but not used.
 """
 
 from __future__ import annotations
 
-import os
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from clothcli.errors import RecordingError
 from clothcli.schema import Schema
+from clothcli.store import durable
 from clothcli.store.catalog import Catalog
 from clothcli.store.recording import verify_frames
 from clothcli.store.reindex import FileFacts, index_files, read_facts, row_mismatches, scan_recordings
 from clothcli.store.reindex import relative_path as _rel
 
 ERROR, WARNING, INFO = "error", "warning", "info"
-_WRITER_PID_RE = re.compile(r"\.(\d+)\.partial$")
 
 
 @dataclass(frozen=True)
@@ -58,16 +58,32 @@ class CheckReport:
 
 def writer_alive(temp_path: Path) -> bool:
     """Whether the process named in a temporary file's name (`.iter_0003.h5.<pid>.partial`) still runs."""
-    m = _WRITER_PID_RE.search(temp_path.name)
-    if not m:
-        return False
-    try:
-        os.kill(int(m.group(1)), 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # alive, another user's
-        return True
-    return True
+    return durable.writer_alive(temp_path)
+
+
+def settle_temp(catalog: Catalog, temp: Path) -> str:
+    """A dead writer's temporary file: removed, or published when a row claims its missing final file.
+
+    The second can only follow a crash of an older clothcli (it committed the row before the rename was
+    on the disk): the temporary file holds the finished data, so it is put in place, never deleted.
+    Returns what was done ('' for a live writer's file, left alone).
+    """
+    if not temp.exists() or durable.writer_alive(temp):
+        return ""
+    final = durable.final_of(temp)
+    if final is not None and not final.exists():
+        row = catalog.conn.execute("SELECT id FROM iterations WHERE path = ?", (_rel(catalog, final),)).fetchone()
+        if row is not None:
+            try:
+                read_facts(temp)
+                verify_frames(temp)
+            except RecordingError:
+                pass  # not the finished data after all: the row stays missing, check reports it
+            else:
+                durable.publish(temp, final, replace=False)
+                return f"recovered {_rel(catalog, final)} from its temporary file"
+    temp.unlink(missing_ok=True)
+    return f"removed {_rel(catalog, temp)}"
 
 
 def check_dataset(catalog: Catalog, schema: Schema | None = None, every_frame: bool = False,
@@ -97,8 +113,8 @@ def check_dataset(catalog: Catalog, schema: Schema | None = None, every_frame: b
             report.add(INFO, "in_progress", rel, "a write in progress (its process is running)")
         else:
             report.stray_temps.append(temp)
-            report.add(WARNING, "stray_temp", rel, "temporary file of an interrupted write; never a finished "
-                       "iteration. `clothcli data check --fix` removes it")
+            report.add(WARNING, "stray_temp", rel, "temporary file of an interrupted write, never under a final "
+                       "name. `clothcli data check --fix` removes it (or puts it in place if a row claims it)")
     if schema is not None:
         _check_labels(catalog, schema, report)
     return report
@@ -148,9 +164,8 @@ def fix_dataset(catalog: Catalog, report: CheckReport) -> list[str]:
     """Remove stray temporary files and index orphaned files; never touches a finished file. What was done."""
     done = []
     for temp in report.stray_temps:
-        if temp.exists() and not writer_alive(temp):
-            temp.unlink()
-            done.append(f"removed {_rel(catalog, temp)}")
+        if what := settle_temp(catalog, temp):
+            done.append(what)
     if report.orphans:
         added, conflicts = index_files(catalog, report.orphans)
         done.append(f"indexed {added} orphaned file(s)")

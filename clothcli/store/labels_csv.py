@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from pathlib import Path
 
 from clothcli.errors import LabelError
 from clothcli.schema import Schema
+from clothcli.store import durable
 from clothcli.store.catalog import Catalog
 
 GARMENT_COLUMN = "garment_id"
@@ -23,7 +23,7 @@ def export_labels_csv(catalog: Catalog, schema: Schema, path: str | Path,
                       garment_ids: list[int] | None = None) -> int:
     """Write the current labels (any kind, a person's first) of every garment, or of `garment_ids`.
 
-    Written under a temporary name and renamed, so an existing file is replaced whole or not at all.
+    Written durably (store/durable.py), so an existing file is replaced whole or not at all.
     Returns the number of garment rows.
     """
     ids = garment_ids if garment_ids is not None else [int(g["garment_id"]) for g in catalog.garments()]
@@ -35,12 +35,9 @@ def export_labels_csv(catalog: Catalog, schema: Schema, path: str | Path,
         writer.writerow([garment_id, *(schema.get(k).classes[labels[k]].key if k in labels else ""
                                        for k in schema.keys())])
     target = Path(path)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.partial")
     try:
-        tmp.write_text(buf.getvalue(), encoding="utf-8")
-        os.replace(tmp, target)
+        durable.write_text(target, buf.getvalue())
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise LabelError(f"cannot write {target}: {exc.strerror}") from None
     return len(ids)
 

@@ -1,7 +1,7 @@
 """One HDF5 file per gripping iteration (layout: schemas/recording.md): atomic write, typed read.
 
-A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place,
-so a crash leaves either the complete file or no file under the final name. Finished files are never
+A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place
+(store/durable.py), so a crash leaves either the complete file or no file under the final name. Finished files are never
 rewritten. GelSight frames are stored one frame per chunk, deflate-compressed; the chunks are compressed
 by a small thread pool (zlib releases the GIL) and written with HDF5's direct chunk write, which any
 HDF5 reader decodes with the standard deflate filter.
@@ -9,7 +9,6 @@ HDF5 reader decodes with the standard deflate filter.
 
 from __future__ import annotations
 
-import os
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -21,14 +20,13 @@ import numpy as np
 
 from clothcli import __version__
 from clothcli.errors import RecordingError
-from clothcli.store.durable import fsync_path
+from clothcli.store import durable
 
 FORMAT_NAME = "clothcli-iteration"
 FORMAT_VERSION = 1
 SUPPORTED_FORMAT_VERSIONS = (1,)
 DEFAULT_DEFLATE_LEVEL = 1
 _H5_DEFLATE = 1  # HDF5 filter id of deflate (gzip)
-_TMP_SUFFIX = ".partial"
 
 
 @dataclass
@@ -107,24 +105,29 @@ def write_iteration(
     deflate_level: int = DEFAULT_DEFLATE_LEVEL,
     workers: int = 2,
 ) -> Path:
-    """Write `rec` to `path` atomically. Refuses to overwrite a finished file."""
+    """Write `rec` to `path` atomically (store/durable.py). Refuses to overwrite a finished file.
+
+    Writes outside the catalog (a recording exported, a benchmark); an iteration of a session enters the
+    store with `Catalog.commit_iteration`, which writes through `write_iteration_file`.
+    """
     _validate(rec)
     final = Path(path)
     if final.exists():
         raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.{os.getpid()}{_TMP_SUFFIX}")
     try:
-        with h5py.File(tmp, "w", libver=("v110", "latest")) as h5:
-            _write_into(h5, rec, deflate_level, workers)
-            h5.flush()
-        fsync_path(tmp)
-        os.rename(tmp, final)
-        fsync_path(final.parent)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return final
+        return durable.atomic_write(final, lambda tmp: write_iteration_file(tmp, rec, deflate_level, workers),
+                                    replace=False)
+    except FileExistsError:
+        raise RecordingError(f"{final} exists; finished iteration files are never rewritten") from None
+
+
+def write_iteration_file(path: str | Path, rec: IterationRecord, deflate_level: int = DEFAULT_DEFLATE_LEVEL,
+                         workers: int = 2) -> None:
+    """The HDF5 content of `rec`, written to `path` as it is (the temporary name of a durable write)."""
+    _validate(rec)
+    with h5py.File(path, "w", libver=("v110", "latest")) as h5:
+        _write_into(h5, rec, deflate_level, workers)
+        h5.flush()
 
 
 def _write_into(h5: h5py.File, rec: IterationRecord, level: int, workers: int) -> None:
@@ -299,4 +302,5 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
 
 
 def is_partial(path: Path) -> bool:
-    return path.name.endswith(_TMP_SUFFIX)
+    """A temporary file of a write in progress or interrupted (store/durable.py names them)."""
+    return durable.is_temp(path)

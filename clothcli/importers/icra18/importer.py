@@ -23,13 +23,15 @@ from clothcli.importers.icra18.metadata import Metadata, Problem, TrialEntry, pa
 from clothcli.importers.icra18.source import TrialLocation, clear_scratch, index_dataset, materialize
 from clothcli.importers.icra18.trial import RIG_NAME, SENSOR_ID, SOURCE, TrialError, TrialIdentity, convert_trial
 from clothcli.schema import Schema
+from clothcli.store import durable
 from clothcli.store.catalog import Catalog
+from clothcli.store.check import settle_temp
 from clothcli.store.recording import (
     IterationRecord,
     is_partial,
     iteration_filename,
     read_iteration,
-    write_iteration,
+    write_iteration_file,
 )
 
 AUTHOR = "icra18"
@@ -49,6 +51,7 @@ class TrialOutcome:
     path: str
     error: str = ""
     already_there: bool = False
+    staged: str = ""  # the fsynced temporary file the importing process commits (store/durable.py)
     session_id: str = ""
     iteration_index: int = 0
     garment_id: int = 0
@@ -59,6 +62,10 @@ class TrialOutcome:
     sensor_id: str = ""
     started_at: str = ""
     finished_at: str = ""
+
+    @property
+    def iteration_id(self) -> str:
+        return f"{self.session_id}/{self.iteration_index}"
 
 
 @dataclass
@@ -79,9 +86,10 @@ class ImportReport:
 ProgressFn = Callable[[str], None]
 
 
-def _outcome_of(entry: TrialEntry, path: Path, rec: IterationRecord, already_there: bool = False) -> TrialOutcome:
+def _outcome_of(entry: TrialEntry, path: Path, rec: IterationRecord, already_there: bool = False,
+                staged: str = "") -> TrialOutcome:
     return TrialOutcome(
-        entry, str(path), already_there=already_there, session_id=rec.session_id,
+        entry, str(path), already_there=already_there, staged=staged, session_id=rec.session_id,
         iteration_index=rec.iteration_index, garment_id=rec.garment_id, contact=rec.contact,
         contact_score=rec.contact_score, outcome=rec.outcome,
         n_frames=len(rec.frame_time_s),  # not rec.n_frames: a metadata-only read has no frames
@@ -89,19 +97,20 @@ def _outcome_of(entry: TrialEntry, path: Path, rec: IterationRecord, already_the
     )
 
 
-def convert_and_write(location: TrialLocation, who: TrialIdentity, path: str) -> TrialOutcome:
-    """One trial, start to file. Runs in a worker process: no catalog access here."""
+def convert_and_write(location: TrialLocation, who: TrialIdentity, path: str, committer_pid: int) -> TrialOutcome:
+    """One trial, start to a staged (written, fsynced) file. Runs in a worker process: no catalog access here.
+
+    The temporary file is named for the importing process (`committer_pid`), which commits it: a
+    `data check --fix` beside the import sees a live writer until the commit.
+    """
     scratch = Path(tempfile.mkdtemp(prefix="clothcli-icra18-")) if location.tar_path else None
     try:
         folder = materialize(location, scratch) if scratch else Path(location.folder or "")
         rec = convert_trial(folder, who)
-        try:
-            write_iteration(path, rec)
-        except RecordingError:
-            if Path(path).exists():  # another import got there first
-                return _outcome_of(who.entry, Path(path), rec, already_there=True)
-            raise
-        return _outcome_of(who.entry, Path(path), rec)
+        if Path(path).exists():  # another import got there first
+            return _outcome_of(who.entry, Path(path), rec, already_there=True)
+        staged = durable.stage(path, lambda tmp: write_iteration_file(tmp, rec), pid=committer_pid)
+        return _outcome_of(who.entry, Path(path), rec, staged=str(staged))
     except (TrialError, ClothError, OSError) as exc:
         return TrialOutcome(who.entry, path, error=str(exc))
     finally:
@@ -164,11 +173,21 @@ class Icra18Importer:
                 self.catalog.create_session(sid, gid, SESSION_KIND, RIG_NAME, None, SENSOR_ID, n,
                                             {"source": SOURCE, "dataset": origin, "cloth_index": cloth})
             for stale in self.catalog.session_dir(gid, sid).glob(".*"):
-                if is_partial(stale) and not _writer_alive(stale):  # left by a killed import
-                    stale.unlink(missing_ok=True)
+                if is_partial(stale):  # left by a killed import
+                    settle_temp(self.catalog, stale)
 
-    def index_outcome(self, out: TrialOutcome) -> None:
-        self.catalog.add_iteration(out, Path(out.path))
+    def index_outcome(self, out: TrialOutcome) -> bool:
+        """Commit a staged trial through the store's one commit, or index one already there; True if new."""
+        if out.already_there or not out.staged:
+            self.catalog.add_iteration(out, Path(out.path))
+            return False
+        try:
+            self.catalog.commit_iteration(out, Path(out.path), staged=Path(out.staged))
+        except RecordingError:  # another import published it meanwhile
+            Path(out.staged).unlink(missing_ok=True)
+            self.catalog.add_iteration(out, Path(out.path))
+            return False
+        return True
 
     def finish_sessions(self, meta: Metadata) -> None:
         by_cloth: dict[int, list[TrialEntry]] = {}
@@ -200,7 +219,7 @@ class Icra18Importer:
         self.ensure_garments(meta, report)
         self.ensure_labels(meta, report)
         self.ensure_sessions(meta, str(path))
-        todo: list[tuple[TrialLocation, TrialIdentity, str]] = []
+        todo: list[tuple[TrialLocation, TrialIdentity, str, int]] = []
         indexed = {self.catalog.root / row.path for row in self.catalog.iterations()}
         for entry in sorted(meta.entries, key=lambda e: (e.cloth, e.trial)):
             target = self.trial_path(entry)
@@ -212,7 +231,8 @@ class Icra18Importer:
                 report.problems.append(Problem(f"cloth {entry.cloth} trial {entry.trial}",
                                                f"trial folder Data/{entry.cloth}/{entry.trial} is missing"))
             else:
-                todo.append((index.trials[(entry.cloth, entry.trial)], self.identity(entry), str(target)))
+                todo.append((index.trials[(entry.cloth, entry.trial)], self.identity(entry), str(target),
+                             os.getpid()))
         if on_total:
             on_total(len(todo))
         try:
@@ -221,9 +241,9 @@ class Icra18Importer:
                 if out.error:
                     report.problems.append(Problem(where, out.error))
                 else:
-                    self.index_outcome(out)
-                    report.already_imported += out.already_there
-                    report.imported += not out.already_there
+                    new = self.index_outcome(out)
+                    report.already_imported += not new
+                    report.imported += new
                 if on_trial:
                     on_trial(where)
         finally:
@@ -241,21 +261,7 @@ class Icra18Importer:
         report.already_imported += 1
 
 
-def _writer_alive(partial: Path) -> bool:
-    """`.iter_0003.h5.<pid>.partial` belongs to a live process (another import running now)?"""
-    pid_text = partial.name.rsplit(".", 2)[-2]
-    if not pid_text.isdigit():
-        return False
-    try:
-        os.kill(int(pid_text), 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _converted(todo: list[tuple[TrialLocation, TrialIdentity, str]], jobs: int) -> Iterator[TrialOutcome]:
+def _converted(todo: list[tuple[TrialLocation, TrialIdentity, str, int]], jobs: int) -> Iterator[TrialOutcome]:
     """Each trial's outcome as it finishes: in-process for one job, else a spawned pool (no forked threads)."""
     if jobs <= 1 or len(todo) <= 1:
         for args in todo:
