@@ -138,8 +138,8 @@ def bench_iterations(n: int) -> None:
 
     rig = build_rig(load_rig(), seed=1, garment_id=3, garment_seed=0)
     device_s = [0.0]
-    rig.arm.inner = _Timed(rig.arm.inner, device_s)
-    rig.gripper.inner = _Timed(rig.gripper.inner, device_s)
+    rig.arm._driver = _Timed(rig.arm._driver, device_s)
+    rig.gripper._driver = _Timed(rig.gripper._driver, device_s)
     rig.tactile, rig.depth = _Timed(rig.tactile, device_s), _Timed(rig.depth, device_s)
     with tempfile.TemporaryDirectory() as tmp, Catalog.open(tmp) as catalog, rig:
         catalog.ensure_garment(3, source="sim", sim_seed=0)

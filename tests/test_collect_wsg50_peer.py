@@ -122,7 +122,7 @@ def test_rig_limits_are_enforced_before_the_wsg50_sees_anything(tmp_path):
     with Wsg50Peer(HOST, 0) as peer:
         config = parse_rig(rig_doc(wsg_gripper(peer)), str(tmp_path / "rig.yaml"))
         rig = build_rig(config, seed=SEED, garment_id=GARMENT)
-        assert isinstance(rig.gripper.inner, Wsg50Gripper)
+        assert isinstance(rig.gripper._driver, Wsg50Gripper)  # behind the gate
         peer.finger = WorldFinger(rig.context.shared["world"])
         with rig:
             before = len(peer.state.frames)

@@ -16,6 +16,7 @@ from clothcli.rig.loopback.pty_link import PtyLink
 from clothcli.rig.loopback.robotiq_server import Robotiq2F85Model, RobotiqModbusServer
 from clothcli.rig.registry import RigContext, build_device
 from clothcli.rig.robotiq import Robotiq2F85Gripper
+from clothcli.rig.safety import SafeGripper
 
 HOST = "127.0.0.3"
 LIMITS_2F85 = {"max_width_mm": 85.0, "max_gripper_speed_mm_s": 150.0}
@@ -168,7 +169,7 @@ def test_modbus_rtu_over_a_serial_line():
             config = parse_rig(rig_doc({"driver": "robotiq", "transport": "rtu", "serial": link.paths[1],
                                          "timeout_s": 0.5, "activation_timeout_s": 2.0}, **LIMITS_2F85))
             g = build_device(config.devices["gripper"], RigContext(config))
-            assert "Modbus RTU" in g.where
+            assert isinstance(g, SafeGripper) and "Modbus RTU" in g._driver.where
             with g:
                 g.home()
                 g.start_grasp(150.0, 30.0)
@@ -199,3 +200,49 @@ def test_rig_file_fields(server):
                        ({"transport": "tcp", "host": HOST, "slave": 9}, "slave: not a field")):
         with pytest.raises(RigConfigError, match=match):
             build_device(DeviceSpec("gripper", "robotiq", bad), RigContext(config))
+
+
+# --- a gripper whose status registers lag its commands by 20 ms, as a real 2F-85's may --------------------
+
+@pytest.fixture
+def lagging():
+    s = RobotiqModbusServer(HOST, 0, model=Robotiq2F85Model(object_width_mm=30.0, status_lag_s=0.02)).start()
+    g = tcp_gripper(s.port)
+    g.connect()
+    yield g, s
+    g.disconnect()
+    s.stop()
+
+
+def test_lagging_status_a_second_move_after_an_obstacle_waits_for_its_own_status(lagging):
+    """The same target again after the obstacle is gone: the old gOBJ 'contact' must not answer for it."""
+    gripper, server = lagging
+    gripper.home()
+    with pytest.raises(DeviceError, match="move to 5.0 mm stopped on an obstacle"):
+        gripper.move_to(5.0, 150.0)
+    server.model.finger.object_width_mm = None  # the obstacle is taken away
+    gripper.move_to(5.0, 150.0)
+    assert gripper.read().width_mm == pytest.approx(5.0, abs=0.4)
+    assert not server.model.finger.sample().moving  # returned once the fingers arrived, not before
+
+
+def test_lagging_status_home_on_an_active_gripper_waits_for_the_new_activation(lagging):
+    gripper, server = lagging
+    gripper.home()
+    gripper.home()  # the old gSTA = 3 must not end the second activation at once
+    assert server.model.activation == rq.STA_ACTIVE
+    gripper.move_to(60.0, 150.0)  # no fault 0x05 (action delayed: activation not complete)
+    assert gripper.read().width_mm == pytest.approx(60.0, abs=0.4)
+
+
+def test_lagging_status_grasp_release_grasp(lagging):
+    gripper, server = lagging
+    gripper.home()
+    for _ in range(2):
+        gripper.move_to(60.0, 150.0)
+        gripper.start_grasp(100.0, 40.0)
+        readings = close_until_stopped(gripper)
+        assert readings[0].moving and readings[-1].blocked and readings[-1].width_mm < 30.0
+        assert not server.model.finger.sample().moving  # the closure really ended
+        gripper.release(80.0, 150.0)
+        assert gripper.read().width_mm == pytest.approx(80.0, abs=0.4)

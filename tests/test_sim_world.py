@@ -54,10 +54,11 @@ def test_textile_drives_the_other_labels_through_physics():
 
 def test_devices_implement_the_protocols_and_share_one_world():
     rig = build_rig(small_rig(), seed=3, garment_id=7)
-    assert isinstance(rig.arm.inner, Arm) and isinstance(rig.gripper.inner, Gripper)
+    assert isinstance(rig.arm._driver, Arm) and isinstance(rig.gripper._driver, Gripper)
     assert isinstance(rig.tactile, TactileSensor) and isinstance(rig.depth, DepthCamera)
     world = rig.context.shared["world"]
-    assert all(getattr(d, "world", None) is world for d in (rig.arm.inner, rig.gripper.inner, rig.tactile, rig.depth))
+    devices = (rig.arm._driver, rig.gripper._driver, rig.tactile, rig.depth)
+    assert all(getattr(d, "world", None) is world for d in devices)
     with rig:
         depth = rig.depth.read()
         assert depth.depth_m.shape == (424, 512) and depth.depth_m.dtype == np.float32

@@ -9,10 +9,11 @@ from gripper_rigs import rig_doc
 
 from clothcli.errors import DeviceError, RigConfigError, SafetyError
 from clothcli.rig import wsg50_protocol as wsg
-from clothcli.rig.config import DeviceSpec, parse_rig
+from clothcli.rig.config import DeviceSpec, Limits, parse_rig
 from clothcli.rig.loopback.finger import KinematicFinger
 from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.registry import RigContext, build_device
+from clothcli.rig.safety import SafeGripper
 from clothcli.rig.wsg50 import Wsg50Gripper
 from clothcli.rig.wsg50_protocol import Command, Status
 
@@ -108,8 +109,8 @@ def test_grasp_on_nothing_is_no_part_found_not_an_error():
 
 
 def test_preposition_onto_an_obstacle_is_a_clear_error(gripper):
-    # a 30 mm object of 4 N/mm: the fingers stall at the default 80 N force limit, 20 mm into it
-    with pytest.raises(DeviceError, match="pre-position to 5.0 mm stopped on an obstacle at 10.0 mm"):
+    # a 30 mm object of 4 N/mm: the fingers stall at the 20 N move force limit (move_force_n), 5 mm into it
+    with pytest.raises(DeviceError, match="pre-position to 5.0 mm stopped on an obstacle at 25.0 mm"):
         gripper.move_to(5.0, 400.0)
 
 
@@ -126,12 +127,33 @@ def test_homing_needed_first():
         p.stop()
 
 
-def test_home_on_connect_references_an_unreferenced_gripper():
+def _limits(**kw) -> Limits:
+    doc = {"max_speed_m_s": 0.25, "max_accel_m_s2": 1.0, "max_grip_force_n": 40.0, "max_gripper_speed_mm_s": 420.0,
+           "max_width_mm": 110.0, **kw}
+    return Limits(**doc)
+
+
+def test_home_on_connect_references_an_unreferenced_gripper_through_the_gate():
     p = make_peer(referenced=False, finger=KinematicFinger(width_mm=40.0))
     try:
-        with Wsg50Gripper(HOST, p.port, home_on_connect=True) as g:
+        raw = Wsg50Gripper(HOST, p.port, home_on_connect=True)
+        with raw:  # the driver's own connect moves nothing: it only says a homing is due
+            assert raw.homing_pending and Command.HOMING not in sent(p)
+        with SafeGripper(raw, _limits()) as g:
             assert g.info().details["referenced"] is True and g.read().width_mm == 110.0
-        assert Command.HOMING in sent(p)
+        assert Command.HOMING in sent(p) and not raw.homing_pending
+    finally:
+        p.stop()
+
+
+def test_home_on_connect_outside_the_limits_is_refused_before_the_fingers_move():
+    """A rig whose widest opening is 80 mm: homing would open the WSG 50 to its 110 mm stroke."""
+    p = make_peer(referenced=False, finger=KinematicFinger(width_mm=40.0))
+    try:
+        with pytest.raises(SafetyError, match="refused homing: width 110.0 mm outside"):
+            SafeGripper(Wsg50Gripper(HOST, p.port, home_on_connect=True), _limits(max_width_mm=80.0)).connect()
+        assert Command.HOMING not in sent(p)
+        assert sent(p)[-1] == Command.DISCONNECT  # and the link was released
     finally:
         p.stop()
 
@@ -318,7 +340,8 @@ def test_peer_answers_as_the_manual_says():
 def test_rig_file_fields(peer):
     config = parse_rig(rig_doc({"driver": "wsg50", "host": HOST, "port": peer.port, "reply_timeout_s": 0.3}))
     g = build_device(config.devices["gripper"], RigContext(config))
-    assert isinstance(g, Wsg50Gripper) and g.port == peer.port and g.reply_timeout_s == 0.3
+    assert isinstance(g, SafeGripper)  # build_device hands out the gated device only
+    assert isinstance(g._driver, Wsg50Gripper) and g._driver.port == peer.port and g._driver.reply_timeout_s == 0.3
     for bad, match in (({"port": 1000}, "host: missing"), ({"host": HOST, "speed": 3}, "speed: not a field"),
                        ({"host": HOST, "homing_direction": "up"}, "homing_direction"),
                        ({"host": HOST, "port": 70000}, "port: must be <= 65535")):

@@ -53,8 +53,7 @@ def check_rig(config: RigConfig, move: bool = False, n_frames: int = 5,
         report = DeviceReport(kind=kind, driver=spec.driver)
         device = None
         try:
-            device = build_device(spec, context)
-            device = _safe(kind, device, config)
+            device = build_device(spec, context)  # arm and gripper come behind the safety gate
             CHECKS[kind](device, report, move, n_frames)
             info = device.info()
             report.model, report.version = info.model, info.version
@@ -72,14 +71,6 @@ def check_rig(config: RigConfig, move: bool = False, n_frames: int = 5,
     return reports
 
 
-def _safe(kind: str, device: Any, config: RigConfig) -> Any:
-    if kind == "arm":
-        return SafeArm(device, config.workspace, config.limits)
-    if kind == "gripper":
-        return SafeGripper(device, config.limits)
-    return device
-
-
 def _release(device: Any, report: DeviceReport) -> None:
     try:
         device.disconnect()
@@ -89,9 +80,8 @@ def _release(device: Any, report: DeviceReport) -> None:
 
 
 def _check_arm(arm: SafeArm, report: DeviceReport, move: bool, n_frames: int) -> None:
-    readonly = getattr(arm.inner, "connect_readonly", None)
-    if not move and callable(readonly):
-        readonly()
+    if not move and arm.can_listen_only:
+        arm.connect_readonly()
         report.found.append("receive-only (no control)")
     else:
         arm.connect()

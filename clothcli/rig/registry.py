@@ -56,6 +56,17 @@ def register(kind: str, driver: str) -> Callable[[Factory], Factory]:
 
 
 def build_device(spec: DeviceSpec, context: RigContext) -> Any:
+    """The device a rig file describes; an arm or a gripper behind the safety gate (the raw driver is private)."""
+    driver = _build_driver(spec, context)
+    limits = context.config.limits
+    if spec.kind == "arm":
+        return SafeArm(driver, context.config.workspace, limits)
+    if spec.kind == "gripper":
+        return SafeGripper(driver, limits)
+    return driver
+
+
+def _build_driver(spec: DeviceSpec, context: RigContext) -> Any:
     key = (spec.kind, spec.driver)
     if key not in _FACTORIES and spec.driver in DRIVER_MODULES:
         try:
@@ -104,7 +115,7 @@ class Rig:
 
         This is what makes iteration k of a resumed session identical to iteration k of an uninterrupted one.
         """
-        for device in (self.arm.inner, self.gripper.inner, self.tactile, self.depth):
+        for device in (self.arm, self.gripper, self.tactile, self.depth):
             hook = getattr(device, "begin_iteration", None)
             if callable(hook):
                 hook(iteration_index)
@@ -122,8 +133,8 @@ def build_rig(config: RigConfig, seed: int = 0, garment_id: int | None = None, g
     built = {kind: build_device(config.devices[kind], context) for kind in DEVICE_KINDS}
     return Rig(
         config=config,
-        arm=SafeArm(built["arm"], config.workspace, config.limits),
-        gripper=SafeGripper(built["gripper"], config.limits),
+        arm=built["arm"],
+        gripper=built["gripper"],
         tactile=built["tactile"],
         depth=built["depth"],
         context=context,

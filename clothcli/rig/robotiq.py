@@ -10,6 +10,13 @@ The gripper reports motor current, not force: `force_n` in a reading is the curr
 an estimate to calibrate on the rig. It closes at 20-150 mm/s with 20-235 N: a slower closure or a lower force
 is refused before anything is sent (the paper's 4 mm/s closure is not possible with this gripper).
 connect() moves nothing; home() runs the activation (the fingers open and close fully to calibrate).
+
+Status you can trust. The status registers may lag the command registers (a real gripper's take ~20 ms), so
+a status read right after a command can still describe the previous one. The driver therefore waits for
+evidence that a status belongs to the new command before it believes it: every goto first clears rGTO and
+waits until the status shows gGTO = 0, then sets rGTO, and only a status with gGTO = 1 after that answers for
+the new goto (gOBJ is valid only then, the manual says); an activation first waits for the reset to show
+(gSTA = 0) before it asks again and waits for gSTA = 3.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from clothcli.rig import robotiq_protocol as rq
 from clothcli.rig.params import DeviceParams
 from clothcli.rig.protocols import DeviceInfo, GripperReading
 from clothcli.rig.registry import register
+from clothcli.rig.safety import GripperMotion
 
 # pymodbus reports link trouble on its logger as well; the driver raises one DeviceError line instead, so its
 # messages only show where the application configured logging (no lastResort printing to stderr).
@@ -109,10 +117,18 @@ class Robotiq2F85Gripper:
 
     # --- the Gripper protocol ----------------------------------------------------------------------------------
 
+    @property
+    def homing_motion(self) -> GripperMotion:
+        """What activation does, for the safety gate: the fingers open fully and close fully, at a speed the
+        gripper chooses (the 2F-85's fastest, at worst); no force is commanded."""
+        return GripperMotion(self.cal.stroke_mm, self.cal.max_speed_mm_s)
+
     def home(self) -> None:
         """Activate: rACT 0 then 1, and wait for gSTA = 3 (activation completed)."""
         with self._lock:
             self._write(rq.Request())
+            self._wait(lambda s: s.activation == rq.STA_RESET and not s.activated, self.activation_timeout_s,
+                       "the reset before the activation")
             self._write(rq.Request(action=rq.R_ACT))
             self._wait(lambda s: s.activation == rq.STA_ACTIVE, self.activation_timeout_s, "activation")
 
@@ -131,7 +147,7 @@ class Robotiq2F85Gripper:
             status = self._status()
             time_s = self.clock_s()
             wants_motion = bool(self._request.action & rq.R_GTO)
-            taken = status.going and status.position_request == self._request.position  # the gripper has our goto
+            taken = self._taken(status)
             return GripperReading(
                 width_mm=self.cal.width_for(status.position), force_n=self.cal.force_from_current(status.current),
                 moving=wants_motion and (not taken or status.object_state == rq.OBJ_MOVING),
@@ -167,17 +183,24 @@ class Robotiq2F85Gripper:
             raise DeviceError(f"{self.where}: the gripper is not activated; run home (activation) first")
         request = rq.Request(rq.R_ACT | rq.R_GTO, position, self.cal.speed_byte(speed_mm_s),
                              self.cal.force_byte(force_n))
-        if request == self._request:  # the same goto again: rGTO must fall and rise for the gripper to act
-            self._write(rq.Request(rq.R_ACT, position, request.speed, request.force))
+        # rGTO falls and rises for every goto: an unchanged request is acted on again, and the gGTO = 0 seen in
+        # between proves that a later gGTO = 1 (with its gOBJ and position echo) is the new goto's status
+        self._write(rq.Request(rq.R_ACT, position, request.speed, request.force))
+        self._wait(lambda s: not s.going, self.motion_timeout_s, "the stop before the new goto")
         self._write(request)
 
     def _goto_and_wait(self, position: int, speed_mm_s: float, force_n: float, width_mm: float) -> None:
         self._goto(position, speed_mm_s, force_n)
-        status = self._wait(lambda s: s.position_request == position and s.object_state != rq.OBJ_MOVING,
+        status = self._wait(lambda s: self._taken(s) and s.object_state != rq.OBJ_MOVING,
                             self.motion_timeout_s, f"the move to {width_mm:.1f} mm")
         if status.object_state != rq.OBJ_AT_POSITION:
             raise DeviceError(f"{self.where}: the move to {width_mm:.1f} mm stopped on an obstacle at "
                               f"{self.cal.width_for(status.position):.1f} mm")
+
+    def _taken(self, status: rq.GripperStatus) -> bool:
+        """The status is the current goto's: gGTO is set again (after the gGTO = 0 `_goto` waited for) and the
+        position echo is ours."""
+        return status.going and status.position_request == self._request.position
 
     def _wait(self, done: Callable[[rq.GripperStatus], bool], timeout_s: float, what: str) -> rq.GripperStatus:
         deadline = time.monotonic() + timeout_s

@@ -1,15 +1,37 @@
-"""The safety gate: every motion and force command is checked against the rig file before it is sent.
+"""The safety gate: every motion a rig can make is checked against the rig file before it is sent.
 
-SafeArm and SafeGripper wrap any driver; a refused command raises SafetyError and reaches no device.
+SafeArm and SafeGripper wrap any driver, and `build_device` hands out only these: the raw driver is a
+private attribute, so nothing in clothcli can move a device around the gate. A refused command raises
+SafetyError and reaches no device. What is checked:
+
+- arm moves: target inside the workspace, speed and acceleration within the limits;
+- gripper moves (`move_to`, `release`): width, speed, and the force the driver pushes with while it
+  moves (its `move_force_n`: a Robotiq plain move, a WSG 50 pre-position, both configurable);
+- grasps: speed and force limit;
+- homing (`home`, and a WSG 50's `home_on_connect`, which the gate runs after connecting): the motion
+  the driver says homing makes (`homing_motion`: how wide it opens, how fast, how hard); a driver that
+  cannot say is refused.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 from clothcli.errors import SafetyError
 from clothcli.rig.config import Limits, Workspace
 from clothcli.rig.protocols import Arm, ArmState, DeviceInfo, Gripper, GripperReading, Pose
+
+
+@dataclass(frozen=True)
+class GripperMotion:
+    """The worst case of a motion the driver makes by itself (homing): widest opening, speed, force (None:
+    the motion pushes on nothing the driver can set)."""
+
+    width_mm: float
+    speed_mm_s: float
+    force_n: float | None = None
 
 
 def check_arm_move(target: Pose, speed_m_s: float, accel_m_s2: float, workspace: Workspace, limits: Limits) -> None:
@@ -27,78 +49,122 @@ def check_arm_move(target: Pose, speed_m_s: float, accel_m_s2: float, workspace:
         raise SafetyError(f"refused move: acceleration {accel_m_s2} m/s² outside (0, {limits.max_accel_m_s2}]")
 
 
-def check_gripper(width_mm: float | None, speed_mm_s: float, force_n: float | None, limits: Limits) -> None:
+def check_gripper(width_mm: float | None, speed_mm_s: float, force_n: float | None, limits: Limits,
+                  what: str = "gripper command") -> None:
     if width_mm is not None and not (math.isfinite(width_mm) and 0 <= width_mm <= limits.max_width_mm):
-        raise SafetyError(f"refused gripper command: width {width_mm} mm outside [0, {limits.max_width_mm}]")
+        raise SafetyError(f"refused {what}: width {width_mm} mm outside [0, {limits.max_width_mm}]")
     if not (math.isfinite(speed_mm_s) and 0 < speed_mm_s <= limits.max_gripper_speed_mm_s):
         raise SafetyError(
-            f"refused gripper command: speed {speed_mm_s} mm/s outside (0, {limits.max_gripper_speed_mm_s}]"
+            f"refused {what}: speed {speed_mm_s} mm/s outside (0, {limits.max_gripper_speed_mm_s}]"
         )
     if force_n is not None and not (math.isfinite(force_n) and 0 < force_n <= limits.max_grip_force_n):
-        raise SafetyError(f"refused gripper command: force {force_n} N outside (0, {limits.max_grip_force_n}]")
+        raise SafetyError(f"refused {what}: force {force_n} N outside (0, {limits.max_grip_force_n}]")
 
 
-class SafeArm:
+class _Gated:
+    """What both gates share: the private driver, and the calls that move nothing."""
+
+    def __init__(self, driver: Any):
+        self._driver = driver
+
+    def disconnect(self) -> None:
+        self._driver.disconnect()
+
+    def info(self) -> DeviceInfo:
+        return self._driver.info()
+
+    def stop(self) -> None:
+        self._driver.stop()
+
+    def begin_iteration(self, iteration_index: int) -> None:
+        """Simulated devices re-seed per iteration; real ones have no such hook."""
+        hook = getattr(self._driver, "begin_iteration", None)
+        if callable(hook):
+            hook(iteration_index)
+
+    @property
+    def driver_name(self) -> str:
+        return type(self._driver).__name__
+
+    def __enter__(self) -> Any:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+    def connect(self) -> None:
+        self._driver.connect()
+
+
+class SafeArm(_Gated):
     """An Arm that refuses any target outside the workspace or any speed over the limits."""
 
     def __init__(self, arm: Arm, workspace: Workspace, limits: Limits):
-        self.inner, self.workspace, self.limits = arm, workspace, limits
+        super().__init__(arm)
+        self.workspace, self.limits = workspace, limits
 
-    def connect(self) -> None:
-        self.inner.connect()
+    def connect_readonly(self) -> None:
+        """Listen without taking control where the driver can (ur_rtde); else a plain connect."""
+        readonly = getattr(self._driver, "connect_readonly", None)
+        (readonly if callable(readonly) else self._driver.connect)()
 
-    def disconnect(self) -> None:
-        self.inner.disconnect()
-
-    def info(self) -> DeviceInfo:
-        return self.inner.info()
+    @property
+    def can_listen_only(self) -> bool:
+        return callable(getattr(self._driver, "connect_readonly", None))
 
     def tcp_pose(self) -> Pose:
-        return self.inner.tcp_pose()
+        return self._driver.tcp_pose()
 
     def move_linear(self, target: Pose, speed_m_s: float, accel_m_s2: float) -> None:
         check_arm_move(target, speed_m_s, accel_m_s2, self.workspace, self.limits)
-        self.inner.move_linear(target, speed_m_s, accel_m_s2)
-
-    def stop(self) -> None:
-        self.inner.stop()
+        self._driver.move_linear(target, speed_m_s, accel_m_s2)
 
     def state(self) -> ArmState:
-        return self.inner.state()
+        return self._driver.state()
 
 
-class SafeGripper:
-    """A Gripper whose widths, speeds and force limits are checked against the rig's limits."""
+class SafeGripper(_Gated):
+    """A Gripper whose every motion (moves, grasps, homing) is checked against the rig's limits."""
 
     def __init__(self, gripper: Gripper, limits: Limits):
-        self.inner, self.limits = gripper, limits
+        super().__init__(gripper)
+        self.limits = limits
 
     def connect(self) -> None:
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        self.inner.disconnect()
-
-    def info(self) -> DeviceInfo:
-        return self.inner.info()
+        """Connect (which moves nothing), then run a homing the driver asks for (WSG 50 home_on_connect)
+        through the gate."""
+        self._driver.connect()
+        if getattr(self._driver, "homing_pending", False):
+            try:
+                self.home()
+            except BaseException:
+                self._driver.disconnect()
+                raise
 
     def home(self) -> None:
-        self.inner.home()
+        motion = getattr(self._driver, "homing_motion", None)
+        if not isinstance(motion, GripperMotion):
+            raise SafetyError(f"refused homing: the {self.driver_name} driver does not say how its homing moves")
+        check_gripper(motion.width_mm, motion.speed_mm_s, motion.force_n, self.limits, "homing")
+        self._driver.home()
 
     def move_to(self, width_mm: float, speed_mm_s: float) -> None:
-        check_gripper(width_mm, speed_mm_s, None, self.limits)
-        self.inner.move_to(width_mm, speed_mm_s)
+        check_gripper(width_mm, speed_mm_s, self._move_force_n(), self.limits)
+        self._driver.move_to(width_mm, speed_mm_s)
 
     def start_grasp(self, speed_mm_s: float, force_limit_n: float) -> None:
         check_gripper(None, speed_mm_s, force_limit_n, self.limits)
-        self.inner.start_grasp(speed_mm_s, force_limit_n)
+        self._driver.start_grasp(speed_mm_s, force_limit_n)
 
     def read(self) -> GripperReading:
-        return self.inner.read()
+        return self._driver.read()
 
     def release(self, width_mm: float, speed_mm_s: float) -> None:
-        check_gripper(width_mm, speed_mm_s, None, self.limits)
-        self.inner.release(width_mm, speed_mm_s)
+        check_gripper(width_mm, speed_mm_s, self._move_force_n(), self.limits)
+        self._driver.release(width_mm, speed_mm_s)
 
-    def stop(self) -> None:
-        self.inner.stop()
+    def _move_force_n(self) -> float | None:
+        """The force the fingers may push with during a plain move (None: the driver sets no force)."""
+        force = getattr(self._driver, "move_force_n", None)
+        return None if force is None else float(force)

@@ -4,7 +4,9 @@ Rig file fields: `host` (required), `port` (1000), `connect_timeout_s` (2), `rep
 `motion_timeout_s` (30), `grasp_part_width_mm` (0: close onto anything), `homing_direction`
 (default | positive | negative), `ack_fast_stop_on_connect` (true: a FAST STOP left by a dropped link is
 acknowledged when connecting; any other fault is still refused), `home_on_connect` (false: connecting moves
-nothing; true: an unreferenced gripper is homed when connecting, the fingers move).
+nothing; true: an unreferenced gripper is homed right after connecting, through the safety gate: the fingers
+move), `move_force_n` (20: the force limit set before pre-positions, releases and homing, which the
+gripper applies to every motion; the gate checks it against the rig's max_grip_force_n).
 
 Why it is shaped like this: motion commands answer twice (E_CMD_PENDING now, the final status when the fingers
 stop), and during a grasp the procedure asks for width and force at every GelSight frame. So replies are
@@ -29,10 +31,11 @@ from clothcli.rig import wsg50_protocol as wsg
 from clothcli.rig.params import DeviceParams
 from clothcli.rig.protocols import DeviceInfo, GripperReading
 from clothcli.rig.registry import register
+from clothcli.rig.safety import GripperMotion
 from clothcli.rig.wsg50_protocol import Command, HomingDirection, Reply, StateFlag, Status
 
 FIELDS = ("host", "port", "connect_timeout_s", "reply_timeout_s", "motion_timeout_s", "grasp_part_width_mm",
-          "homing_direction", "ack_fast_stop_on_connect", "home_on_connect")
+          "homing_direction", "ack_fast_stop_on_connect", "home_on_connect", "move_force_n")
 # final statuses of a motion that are an outcome, not a fault
 _GRASP_NO_PART = Status.E_CMD_FAILED
 
@@ -41,7 +44,8 @@ class Wsg50Gripper:
     def __init__(self, host: str, port: int = 1000, connect_timeout_s: float = 2.0, reply_timeout_s: float = 1.0,
                  motion_timeout_s: float = 30.0, grasp_part_width_mm: float = 0.0,
                  homing_direction: HomingDirection = HomingDirection.DEFAULT, ack_fast_stop_on_connect: bool = True,
-                 home_on_connect: bool = False, clock_s: Callable[[], float] = time.monotonic):
+                 home_on_connect: bool = False, move_force_n: float = 20.0,
+                 clock_s: Callable[[], float] = time.monotonic):
         self.host, self.port = host, port
         self.connect_timeout_s, self.reply_timeout_s = connect_timeout_s, reply_timeout_s
         self.motion_timeout_s = motion_timeout_s
@@ -49,6 +53,9 @@ class Wsg50Gripper:
         self.homing_direction = homing_direction
         self.ack_fast_stop_on_connect = ack_fast_stop_on_connect
         self.home_on_connect = home_on_connect
+        self.move_force_n = move_force_n
+        self.homing_pending = False  # connected unreferenced with home_on_connect: the gate homes it next
+        self._force_limit_n: float | None = None  # as last read or set on the gripper
         self.clock_s = clock_s  # the gripper has no clock of its own: readings are stamped when their reply arrives
         self.limits: wsg.SystemLimits | None = None
         self.system_info: wsg.SystemInfo | None = None
@@ -91,8 +98,9 @@ class Wsg50Gripper:
                 if faults := _faults(state, False):
                     raise DeviceError(f"{self.where}: the gripper reports {faults}; clear it at the gripper "
                                       "(or set ack_fast_stop_on_connect) and connect again")
-                if self.home_on_connect and not state & StateFlag.SF_REFERENCED:
-                    self.home()
+                self._force_limit_n = wsg.unpack_float(self._command(wsg.simple(Command.GET_FORCE_LIMIT)).data,
+                                                       "force limit")
+                self.homing_pending = self.home_on_connect and not state & StateFlag.SF_REFERENCED
             except Exception:
                 self._close()
                 raise
@@ -148,13 +156,26 @@ class Wsg50Gripper:
 
     # --- the Gripper protocol ----------------------------------------------------------------------------------
 
+    @property
+    def homing_motion(self) -> GripperMotion:
+        """What homing does, for the safety gate: the fingers run to an end stop (fully open, or closed for
+        the negative direction) at the gripper's own homing speed (at worst its fastest), with move_force_n."""
+        limits = self._need_limits()
+        width = 0.0 if self.homing_direction == HomingDirection.NEGATIVE else limits.stroke_mm
+        return GripperMotion(width, limits.max_speed_mm_s, self.move_force_n)
+
     def home(self) -> None:
         with self._lock:
+            self._settle_motion()
+            self._use_force_limit(self.move_force_n)
             self._run_motion(wsg.homing(self.homing_direction), Command.HOMING)
+            self.homing_pending = False
 
     def move_to(self, width_mm: float, speed_mm_s: float) -> None:
         with self._lock:
             self._check_width_speed(width_mm, speed_mm_s)
+            self._settle_motion()
+            self._use_force_limit(self.move_force_n)
             final = self._run_motion(wsg.preposition(width_mm, speed_mm_s, stop_on_block=True), Command.PREPOSITION,
                                      allowed=(Status.E_AXIS_BLOCKED,))
             if final.status == Status.E_AXIS_BLOCKED:
@@ -170,7 +191,7 @@ class Wsg50Gripper:
                 raise SafetyError(f"refused grasp: force limit {force_limit_n} N outside the WSG 50's range "
                                   f"[{limits.min_force_n}, {limits.nominal_force_n}] N")
             self._settle_motion()
-            self._command(wsg.set_force_limit(force_limit_n))
+            self._use_force_limit(force_limit_n, always=True)
             self._begin_motion(wsg.grasp(self.grasp_part_width_mm, speed_mm_s), Command.GRASP)
 
     def read(self) -> GripperReading:
@@ -195,6 +216,7 @@ class Wsg50Gripper:
             self._check_width_speed(width_mm, speed_mm_s)
             if self._motion is not None:
                 self.stop()
+            self._use_force_limit(self.move_force_n)
             self._run_motion(wsg.release(width_mm, speed_mm_s), Command.RELEASE)
 
     def stop(self) -> None:
@@ -220,6 +242,16 @@ class Wsg50Gripper:
             self._command(wsg.ack_fast_stop())
 
     # --- motions -------------------------------------------------------------------------------------------------
+
+    def _use_force_limit(self, force_n: float, always: bool = False) -> None:
+        """Set the gripper's force limit (it applies to every motion) unless it already holds this value."""
+        limits = self._need_limits()
+        if not (math.isfinite(force_n) and limits.min_force_n <= force_n <= limits.nominal_force_n):
+            raise SafetyError(f"refused gripper command: force limit {force_n} N outside the WSG 50's range "
+                              f"[{limits.min_force_n}, {limits.nominal_force_n}] N")
+        if always or self._force_limit_n != force_n:
+            self._command(wsg.set_force_limit(force_n))
+            self._force_limit_n = force_n
 
     def _begin_motion(self, frame: bytes, command_id: int) -> None:
         if self._motion is not None:
@@ -375,5 +407,6 @@ def build_wsg50(spec, context) -> Wsg50Gripper:
         homing_direction=HomingDirection[direction.upper()],
         ack_fast_stop_on_connect=params.flag("ack_fast_stop_on_connect", True),
         home_on_connect=params.flag("home_on_connect", False),
+        move_force_n=params.number("move_force_n", 20.0, positive=True),
         clock_s=context.clock_s,
     )

@@ -11,6 +11,7 @@ from clothcli.errors import DeviceError
 from clothcli.rig.config import DeviceSpec
 from clothcli.rig.protocols import ArmState, DepthFrame, DeviceInfo, GripperReading, Pose, TactileFrame
 from clothcli.rig.registry import RigContext, register
+from clothcli.rig.safety import GripperMotion
 from clothcli.sim.faults import DeviceTimeout, ProtectiveStop, SensorDisconnected
 from clothcli.sim.world import World
 
@@ -86,10 +87,17 @@ class SimArm(_SimDevice):
 
 class SimGripper(_SimDevice):
     kind, model = "gripper", "simulated WSG 50"
+    move_force_n = None  # plain moves push on nothing: position control
+    HOMING_SPEED_MM_S = 100.0
 
     def __init__(self, spec: DeviceSpec, world: World):
         super().__init__(spec, world)
         self._timed_out = False
+
+    @property
+    def homing_motion(self) -> GripperMotion:
+        """What home() does, for the safety gate: open to the rig's widest opening at 100 mm/s."""
+        return GripperMotion(self.world.config.limits.max_width_mm, self.HOMING_SPEED_MM_S)
 
     def _clear(self) -> None:
         self._timed_out = False
@@ -98,7 +106,8 @@ class SimGripper(_SimDevice):
     def home(self) -> None:
         self._need_connection()
         self._clear()
-        self.world.open_gripper(self.world.config.limits.max_width_mm, 100.0)
+        motion = self.homing_motion
+        self.world.open_gripper(motion.width_mm, motion.speed_mm_s)
 
     def move_to(self, width_mm: float, speed_mm_s: float) -> None:
         self._need_connection()

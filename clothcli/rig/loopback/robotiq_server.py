@@ -8,6 +8,9 @@ rATR → automatic release (fault 0x0B, then 0x0F). A goto without activation se
 0x05. Reads of the status registers (0x07D0..) are computed from the finger at that moment: gPO from its
 width, gOBJ from whether it moves or stopped on the object while closing (2) or opening (1), gCU from its force.
 `inject_fault(code)` sets gFLT as a real fault would; `silent=True` makes the server drop every request.
+`status_lag_s` (e.g. 0.02) makes the gripper act on each command that long after it was written, so its
+status registers lag the commands as a real 2F-85's may: a read right after a write still shows the old
+command's gGTO, gSTA, gOBJ and position echo.
 
 Run it by hand: `python -m clothcli.rig.loopback.robotiq_server --host 127.0.0.3 --port 5020`.
 """
@@ -33,7 +36,7 @@ class Robotiq2F85Model:
     """The gripper's state machine over a KinematicFinger; all methods run on the server's event loop."""
 
     def __init__(self, calibration: rq.Calibration = rq.Calibration(), object_width_mm: float | None = 30.0,
-                 stiffness_n_per_mm: float = 4.0, activation_s: float = 0.05):
+                 stiffness_n_per_mm: float = 4.0, activation_s: float = 0.05, status_lag_s: float = 0.0):
         self.cal = calibration
         self.finger = KinematicFinger(width_mm=calibration.stroke_mm, object_width_mm=object_width_mm,
                                       stiffness_n_per_mm=stiffness_n_per_mm)
@@ -44,35 +47,48 @@ class Robotiq2F85Model:
         self.fault = 0
         self.auto_release = False
         self.closing = False
+        self.status_lag_s = status_lag_s
+        self._queued: list[tuple[float, rq.Request]] = []  # (when it takes effect, command) with a lag
         self.lock = threading.Lock()
 
     def write(self, new: rq.Request) -> None:
         with self.lock:
-            old, self.request = self.request, new
-            now = time.monotonic()
-            if not new.action & rq.R_ACT:
-                self.activation, self.fault, self.auto_release = rq.STA_RESET, 0, False
-                self.finger.halt()
+            if self.status_lag_s > 0:
+                self._queued.append((time.monotonic() + self.status_lag_s, new))
                 return
-            if not old.action & rq.R_ACT or self.activation == rq.STA_RESET:
-                self.activation, self.activation_done_s, self.fault = rq.STA_ACTIVATING, now + self.activation_s, 0
-                self.finger.position(self.cal.stroke_mm, self.cal.max_speed_mm_s, self.cal.max_force_n)
-            if new.action & rq.R_ATR:
-                self.auto_release, self.fault = True, 0x0B
-                target = self.cal.stroke_mm if new.action & rq.R_ARD else 0.0
-                self.finger.position(target, self.cal.min_speed_mm_s, self.cal.min_force_n)
-                return
-            if not new.action & rq.R_GTO:
-                self.finger.halt()
-                return
-            self._refresh(now)
-            if self.activation != rq.STA_ACTIVE:
-                self.fault = 0x05
-                return
-            if not old.action & rq.R_GTO or (new.position, new.speed, new.force) != (old.position, old.speed,
-                                                                                     old.force):
-                self.fault = 0
-                self._goto(new)
+            self._apply(new)
+
+    def _take_due(self, now: float) -> None:
+        """Act on the commands whose lag has passed, in the order they were written."""
+        while self._queued and self._queued[0][0] <= now:
+            self._apply(self._queued.pop(0)[1])
+
+    def _apply(self, new: rq.Request) -> None:
+        old, self.request = self.request, new
+        now = time.monotonic()
+        if not new.action & rq.R_ACT:
+            self.activation, self.fault, self.auto_release = rq.STA_RESET, 0, False
+            self.finger.halt()
+            return
+        if not old.action & rq.R_ACT or self.activation == rq.STA_RESET:
+            self.activation, self.activation_done_s, self.fault = rq.STA_ACTIVATING, now + self.activation_s, 0
+            self.finger.position(self.cal.stroke_mm, self.cal.max_speed_mm_s, self.cal.max_force_n)
+        if new.action & rq.R_ATR:
+            self.auto_release, self.fault = True, 0x0B
+            target = self.cal.stroke_mm if new.action & rq.R_ARD else 0.0
+            self.finger.position(target, self.cal.min_speed_mm_s, self.cal.min_force_n)
+            return
+        if not new.action & rq.R_GTO:
+            self.finger.halt()
+            return
+        self._refresh(now)
+        if self.activation != rq.STA_ACTIVE:
+            self.fault = 0x05
+            return
+        if not old.action & rq.R_GTO or (new.position, new.speed, new.force) != (old.position, old.speed,
+                                                                                 old.force):
+            self.fault = 0
+            self._goto(new)
 
     def _goto(self, req: rq.Request) -> None:
         target = self.cal.width_for(req.position)
@@ -89,6 +105,7 @@ class Robotiq2F85Model:
 
     def status(self) -> rq.GripperStatus:
         with self.lock:
+            self._take_due(time.monotonic())
             self._refresh(time.monotonic())
             reading = self.finger.sample()
             req = self.request
@@ -217,8 +234,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--port", type=int, default=502)
     parser.add_argument("--rtu", metavar="SERIAL_PORT", help="serve Modbus RTU on this serial port instead of TCP")
     parser.add_argument("--object-width-mm", type=float, default=30.0, help="negative: no object")
+    parser.add_argument("--status-lag-ms", type=float, default=0.0, help="act on each command this much later")
     args = parser.parse_args(argv)
-    model = Robotiq2F85Model(object_width_mm=args.object_width_mm if args.object_width_mm >= 0 else None)
+    model = Robotiq2F85Model(object_width_mm=args.object_width_mm if args.object_width_mm >= 0 else None,
+                             status_lag_s=args.status_lag_ms / 1000.0)
     server = RobotiqModbusServer(args.host, args.port, model=model, transport="rtu" if args.rtu else "tcp",
                                  serial_port=args.rtu).start()
     where = args.rtu if args.rtu else f"{server.host}:{server.port}"
