@@ -9,6 +9,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 import yaml
 
 from clothcli.cli.app import run
@@ -137,15 +138,19 @@ def test_a_protective_stop_fails_the_arm_with_the_reason(tmp_path):
     assert [r.ok for r in reports[1:]] == [True, True, True]
 
 
-def test_move_makes_a_small_gripper_move_and_the_ur_control_gap_is_a_clear_failure(tmp_path):
-    """--move: the gripper goes 5 mm and back; the UR control interface needs a controller (not here)."""
+def test_move_makes_small_moves_of_the_ur_arm_and_the_gripper(tmp_path):
+    """--move: the arm goes 10 mm up and back through ur_rtde's control interface (the loopback controller's
+    TCP moves), the gripper 5 mm and back."""
     write_sources(tmp_path)
     finger = RecordingFinger(width_mm=60.0)
-    with PeerProcess("127.0.0.31"), Wsg50Peer("127.0.0.32", finger=finger) as wsg:
+    with PeerProcess("127.0.0.31", options=("--control",)) as ur, Wsg50Peer("127.0.0.32", finger=finger) as wsg:
+        ur.command("pose 0.1 -0.3 0.2 3.14159265358979 0 0")
         reports = check_rig(load_rig(write_rig(tmp_path, ur_arm("127.0.0.31"), wsg_gripper(wsg))), move=True)
+        stats = ur.stats()
     assert finger.requests == [65.0, 60.0]
     assert reports[1].ok and "moved to 65.0 mm and back" in reports[1].summary
-    assert not reports[0].ok and "control interface failed" in reports[0].error
+    assert reports[0].ok and "moved 10 mm and back" in reports[0].summary, reports[0].error
+    assert stats["commands"] == [3, 3] and stats["tcp_pose"][2] == pytest.approx(0.2)
     assert reports[2].ok and reports[3].ok
 
 

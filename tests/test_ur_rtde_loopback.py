@@ -1,9 +1,10 @@
 """The UR driver with the real ur_rtde library against an RTDE controller peer on loopback.
 
 Each test binds its peer to its own 127.0.0.x (RTDE's port 30004 is fixed). The peer runs in a child
-process because ur_rtde's constructors hold the GIL while they wait on the socket. What this cannot
-cover without a controller — the control interface's script upload and real motion — is listed in
-clothcli/rig/ur_rtde.py; here the control interface is only shown to fail cleanly.
+process (the driver runs ur_rtde in children of its own too). With `--control` the peer is a whole
+controller for ur_rtde's control interface (dashboard, script port, the control script's registers), so
+moveL and stopL go through the real library and move the peer's TCP. Hostile controllers:
+tests/test_ur_rtde_hostile.py.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from clothcli.rig.loopback.rtde_peer import PeerProcess, RTDEPeer
 from clothcli.rig.protocols import Pose
 from clothcli.rig.ur_rtde import RECEIVE_VARIABLES, BaseInWorld, URArm, URConfig, rtde_preflight
 
+START_POSE = "pose 0.1 -0.3 0.3 3.14159265358979 0 0"  # base frame = world frame here, tool down
 WORKSPACE = Workspace((-0.4, 0.4), (-0.35, 0.35), (0.0, 0.4))
 LIMITS = Limits(max_speed_m_s=0.25, max_accel_m_s2=1.0, max_grip_force_n=40, max_gripper_speed_mm_s=420,
                 max_width_mm=110)
@@ -72,17 +74,53 @@ def test_receive_side_through_ur_rtde():
 
 
 def test_protective_stop_is_reported_and_refuses_motion():
-    with PeerProcess("127.0.0.13") as peer:
+    with PeerProcess("127.0.0.13", options=("--control",)) as peer:
+        peer.command(START_POSE)
         arm = make_arm("127.0.0.13")
-        arm.connect_readonly()
+        arm.connect()
         try:
             peer.command("protective_stop")
             assert wait_for(lambda: arm.state().protective_stop)
             assert arm.state().mode == "protective_stop"
-            with pytest.raises(DeviceError, match="receive-only"):
-                arm.move_linear(Pose(0.0, 0.0, 0.2, 0.0), 0.1, 0.5)
+            with pytest.raises(DeviceError, match="refusing to move in state protective_stop"):
+                arm.move_linear(Pose(0.1, -0.3, 0.2, 0.0), 0.1, 0.5)
+            assert peer.stats()["commands"] == []  # nothing reached the controller
             peer.command("clear_stop")
             assert wait_for(lambda: arm.state().mode == "running")
+        finally:
+            arm.disconnect()
+
+
+def test_movel_and_stopl_through_ur_rtde_move_the_controllers_tcp():
+    with PeerProcess("127.0.0.20", options=("--control",)) as peer:
+        peer.command(START_POSE)
+        arm = make_arm("127.0.0.20")
+        arm.connect()
+        try:
+            arm.move_linear(Pose(0.1, -0.3, 0.25, 0.0), 0.1, 0.5)
+            assert arm.tcp_pose().as_array() == pytest.approx([0.1, -0.3, 0.25, 0.0], abs=1e-6)
+            arm.stop()
+            stats = peer.stats()
+            assert stats["commands"] == [3, 33]  # the control script's moveL and stopL
+            assert stats["tcp_pose"][:3] == pytest.approx([0.1, -0.3, 0.25])
+        finally:
+            arm.disconnect()
+
+
+def test_a_protective_stop_during_a_move_is_reported_as_such():
+    """The move starts, the controller stops it halfway: the protective-stop branch of move_linear."""
+    with PeerProcess("127.0.0.21", options=("--control",)) as peer:
+        peer.command(START_POSE)
+        arm = make_arm("127.0.0.21")
+        arm.connect()
+        try:
+            stopper = threading.Timer(0.3, lambda: peer.command("protective_stop"))
+            stopper.start()
+            with pytest.raises(DeviceError, match=r"protective stop during the move to \(0.100, -0.300, 0.100\) m"):
+                arm.move_linear(Pose(0.1, -0.3, 0.1, 0.0), 0.1, 0.5)  # 0.2 m at 0.1 m/s: 2 s
+            stopper.join()
+            z = peer.stats()["tcp_pose"][2]
+            assert 0.1 < z < 0.3  # halted on the way down
         finally:
             arm.disconnect()
 
@@ -151,9 +189,9 @@ def test_nothing_listening_is_a_clear_error():
 
 
 def test_control_interface_without_a_controller_fails_cleanly_and_releases_receive():
-    """Only the failure is testable: the control interface needs the dashboard server and a URScript host."""
+    """An RTDE server with no dashboard and no script port: the control pre-flight says which is missing."""
     with PeerProcess("127.0.0.19"):
         arm = make_arm("127.0.0.19")
-        with pytest.raises(DeviceError, match="RTDE control interface failed .*dashboard server"):
+        with pytest.raises(DeviceError, match=r"cannot reach the dashboard server \(port 29999\)"):
             arm.connect()
         assert arm.state().mode == "disconnected"  # the receive interface was released too

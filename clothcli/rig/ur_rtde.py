@@ -11,22 +11,31 @@ tool x = world x and tool z = -world z, i.e. R = Rz(ψ)·Rx(π), whose UR rotati
 The robot base may sit anywhere on the table with its z axis vertical: `base_in_world` gives its position
 (m) and its yaw (rad) in the world frame, and poses are converted both ways.
 
-Never hanging. ur_rtde's constructors hold Python's GIL while they wait on the socket and have no timeout
-against a controller that accepts the connection and then says nothing (found by experiment with 1.6.5), so
-before handing over to ur_rtde this driver runs the whole RTDE handshake itself with socket timeouts
-(version, controller version, output recipe, start, first data package, pause). A controller that goes
-silent later is caught by the TCP pose's timestamp not advancing within `timeout_s`; a dropped connection
-by isConnected().
+Never hanging, never crashing clothcli. ur_rtde runs in child processes (rig/ur_worker.py: one for the
+receive interface, one for the control interface) behind a request/reply channel with a deadline on every
+call, so a controller that hangs ur_rtde (its constructors hold the GIL and wait without a timeout; moveL
+waits as long as the controller does not say "done") or makes it abort (a malformed packet: std::length_error
+on its receive thread) costs a killed child and one DeviceError line, never the process. Before ur_rtde
+sees a controller, this driver runs the RTDE handshake itself with an overall deadline (version, controller
+version, output recipe, start, first data package, pause), and before the control interface, the dashboard
+server (29999: banner, remote control on an e-Series) and the script port (30003, where ur_rtde 1.6.5 uploads
+its control script; found by listening). A move gets a deadline from its length, speed and acceleration plus
+`timeout_s`; one that overruns it is stopped (a `stopl` program sent to the script port, which works while
+ur_rtde is hung) before the error is raised. A controller that goes silent later is caught by the TCP pose's
+timestamp not advancing within `timeout_s`; a dropped connection by isConnected().
 
-Tested here against a loopback RTDE peer (clothcli/rig/loopback/rtde_peer.py) with the real ur_rtde
-library: the receive side, the handshake, a silent peer, a dropped connection, a protective stop, the
-pose conversion and every refusal. NOT tested without a controller: the control interface beyond its
-connection errors — its dashboard exchange (port 29999), the URScript upload (port 30002) and the script's
-RTDE input registers, moveL and stopL actually moving, setTcp, and a protective stop raised during motion.
+Tested here against a loopback controller (clothcli/rig/loopback/rtde_peer.py with ur_program.py and
+ur_ports.py) with the real ur_rtde library: the receive side, the handshake, real moveL and stopL through the
+control interface (the peer's TCP moves), a protective stop during a move, and every hostile case (a silent
+peer, one that streams but never acknowledges a pause, one silent after the handshake, a malformed recipe
+reply, an undersized packet that aborts ur_rtde, a reset mid-stream, a silent dashboard, local control, a
+script that never starts, a moveL that never ends). NOT tested without a controller: the real control
+script's behaviour beyond the registers ur_rtde uses here, setTcp's effect, and real motion.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import socket
 import struct
@@ -43,6 +52,7 @@ from clothcli.rig.params import DeviceParams
 from clothcli.rig.protocols import ArmState, DeviceInfo, Pose
 from clothcli.rig.registry import RigContext, register
 from clothcli.rig.safety import check_arm_move
+from clothcli.rig.ur_worker import URWorker
 
 RECEIVE_VARIABLES = ["timestamp", "actual_TCP_pose", "robot_mode", "safety_mode", "safety_status_bits",
                      "runtime_state"]
@@ -54,8 +64,9 @@ SAFETY_MODES = {1: "normal", 2: "reduced", 3: "protective_stop", 4: "recovery", 
                 13: "system_three_position_enabling_stop"}
 BIT_PROTECTIVE_STOPPED, BIT_EMERGENCY_STOPPED = 1 << 2, 1 << 7
 BIT_SAFEGUARD_STOPPED, BIT_VIOLATION, BIT_FAULT = 1 << 4, 1 << 8, 1 << 9
+DASHBOARD_PORT, SCRIPT_PORT = 29999, 30003  # ur_rtde 1.6.5 uploads its control script to 30003
 CONTROL_NEEDS = ("the control interface needs the dashboard server (port 29999), remote control mode on an "
-                 "e-Series, and uploads a URScript program (port 30002)")
+                 "e-Series, and uploads a URScript program (port 30003)")
 
 
 # --- pose conversion (pure) --------------------------------------------------------------------------------
@@ -118,26 +129,27 @@ class ControllerHello:
 
 def rtde_preflight(host: str, port: int, timeout_s: float, frequency_hz: float | None,
                    variables: list[str]) -> ControllerHello:
-    """The full RTDE receive handshake with socket timeouts; proves the controller answers before ur_rtde runs."""
+    """The full RTDE receive handshake, all of it within `timeout_s`; proves the controller answers before
+    ur_rtde runs."""
     where = f"UR controller {host}:{port}"
+    deadline = time.monotonic() + timeout_s
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as exc:
         raise DeviceError(f"{where}: cannot connect to RTDE ({exc.strerror or exc}); is the arm on and the IP "
                           f"right?") from None
     try:
-        sock.settimeout(timeout_s)
         step = "protocol version"
         sock.sendall(wire.encode(wire.REQUEST_PROTOCOL_VERSION, struct.pack(">H", wire.PROTOCOL_VERSION)))
-        if not _reply(sock, wire.REQUEST_PROTOCOL_VERSION)[0]:
+        if not _reply(sock, wire.REQUEST_PROTOCOL_VERSION, deadline)[0]:
             raise DeviceError(f"{where}: controller refused RTDE protocol version 2 (needs CB3 3.5+ or e-Series)")
         step = "controller version"
         sock.sendall(wire.encode(wire.GET_URCONTROL_VERSION))
-        version = struct.unpack(">IIII", _reply(sock, wire.GET_URCONTROL_VERSION)[:16])
+        version = struct.unpack(">IIII", _reply(sock, wire.GET_URCONTROL_VERSION, deadline)[:16])
         rate_hz = frequency_hz if frequency_hz is not None else (500.0 if version[0] > 3 else 125.0)
         step = "output recipe"
         sock.sendall(wire.encode_setup_outputs(rate_hz, variables))
-        recipe = _reply(sock, wire.CONTROL_PACKAGE_SETUP_OUTPUTS)
+        recipe = _reply(sock, wire.CONTROL_PACKAGE_SETUP_OUTPUTS, deadline)
         types = recipe[1:].decode().split(",")
         if len(types) != len(variables):
             raise ValueError(f"recipe reply lists {len(types)} types for {len(variables)} variables")
@@ -147,26 +159,31 @@ def rtde_preflight(host: str, port: int, timeout_s: float, frequency_hz: float |
                               f"{', '.join(missing) or variables} at {rate_hz:g} Hz")
         step = "start"
         sock.sendall(wire.encode(wire.CONTROL_PACKAGE_START))
-        if not _reply(sock, wire.CONTROL_PACKAGE_START)[0]:
+        if not _reply(sock, wire.CONTROL_PACKAGE_START, deadline)[0]:
             raise DeviceError(f"{where}: controller refused to start RTDE streaming")
         step = "first data package"
-        data = _reply(sock, wire.DATA_PACKAGE)
+        data = _reply(sock, wire.DATA_PACKAGE, deadline)
         values = dict(zip(variables, wire.decode_values(types, data[1:]), strict=True))
         step = "pause"
         sock.sendall(wire.encode(wire.CONTROL_PACKAGE_PAUSE))
-        _reply(sock, wire.CONTROL_PACKAGE_PAUSE)
+        _reply(sock, wire.CONTROL_PACKAGE_PAUSE, deadline)
         return ControllerHello(version, rate_hz, values)
     except TimeoutError:
         raise DeviceError(f"{where}: no answer to the RTDE {step} request within {timeout_s:g} s") from None
-    except (ConnectionError, OSError, ValueError, struct.error) as exc:
+    except (ConnectionError, OSError, ValueError, UnicodeDecodeError, struct.error) as exc:
         raise DeviceError(f"{where}: RTDE {step} failed ({exc})") from None
     finally:
         sock.close()
 
 
-def _reply(sock: socket.socket, expected: str) -> bytes:
-    """The payload of the next packet of this type; text messages and stray data packages are skipped."""
+def _reply(sock: socket.socket, expected: str, deadline: float) -> bytes:
+    """The payload of the next packet of this type before `deadline`; text messages and data packages in
+    between are skipped, but never past the deadline (a controller may stream and never answer)."""
     while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise TimeoutError
+        sock.settimeout(remaining)
         packet_type, payload = wire.read_packet(sock)
         if packet_type == expected:
             if not payload:
@@ -174,6 +191,56 @@ def _reply(sock: socket.socket, expected: str) -> bytes:
             return payload
         if packet_type not in (wire.TEXT_MESSAGE, wire.DATA_PACKAGE):
             raise ValueError(f"expected an '{expected}' packet, got '{packet_type}'")
+
+
+def control_preflight(host: str, timeout_s: float, e_series: bool) -> None:
+    """Before ur_rtde's control interface: the dashboard server answers (and, on an e-Series, says the arm is
+    in remote control) and the script port accepts, all within `timeout_s`."""
+    where = f"UR controller {host}"
+    deadline = time.monotonic() + timeout_s
+    step = f"the dashboard server (port {DASHBOARD_PORT})"
+    try:
+        with socket.create_connection((host, DASHBOARD_PORT), timeout=timeout_s) as sock:
+            banner = _read_text_line(sock, deadline)
+            if "dashboard server" not in banner.lower():
+                raise DeviceError(f"{where}: port {DASHBOARD_PORT} answered {banner[:60]!r}, not the dashboard "
+                                  "server")
+            if e_series:
+                sock.sendall(b"is in remote control\n")
+                if _read_text_line(sock, deadline).strip().lower() != "true":
+                    raise DeviceError(f"{where}: the arm is in local control; switch it to remote control on the "
+                                      "teach pendant (the control interface needs it)")
+        step = f"the script port ({SCRIPT_PORT})"
+        remaining = max(deadline - time.monotonic(), 0.01)
+        socket.create_connection((host, SCRIPT_PORT), timeout=remaining).close()
+    except TimeoutError:
+        raise DeviceError(f"{where}: {step} did not answer within {timeout_s:g} s; {CONTROL_NEEDS}") from None
+    except OSError as exc:
+        raise DeviceError(f"{where}: cannot reach {step} ({exc.strerror or exc}); {CONTROL_NEEDS}") from None
+
+
+def _read_text_line(sock: socket.socket, deadline: float) -> str:
+    data = b""
+    while b"\n" not in data:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise TimeoutError
+        sock.settimeout(remaining)
+        chunk = sock.recv(1024)
+        if not chunk:
+            raise ConnectionError("the peer closed the connection")
+        data += chunk
+        if len(data) > 4096:
+            raise ConnectionError("no line end in 4 KiB")
+    return data.split(b"\n", 1)[0].decode(errors="replace")
+
+
+def move_duration_s(start: Pose, target: Pose, speed_m_s: float, accel_m_s2: float) -> float:
+    """How long a linear move takes at most: the path at `speed_m_s` plus the ramps. A pure turn about the
+    vertical is timed as if its angle in radians were metres (the controller's movel treats it so)."""
+    distance = math.dist((start.x_m, start.y_m, start.z_m), (target.x_m, target.y_m, target.z_m))
+    turn = abs(_wrap_angle(target.yaw_rad - start.yaw_rad))
+    return max(distance, turn) / speed_m_s + speed_m_s / accel_m_s2
 
 
 def _version_text(version: tuple[int, ...]) -> str:
@@ -185,7 +252,8 @@ def _version_text(version: tuple[int, ...]) -> str:
 class URConfig:
     host: str  # RTDE's port 30004 is fixed in ur_rtde, so only the address is configurable
     frequency_hz: float | None = None  # None: ur_rtde's default (500 Hz e-Series, 125 Hz CB3)
-    timeout_s: float = 3.0
+    timeout_s: float = 3.0  # handshakes, each ur_rtde call, the longest gap in the data, a move's margin
+    control_timeout_s: float = 10.0  # the control interface's start (ur_rtde waits up to 5 s for its script)
     base: BaseInWorld = BaseInWorld()
     tcp_offset: tuple[float, ...] | None = None  # [x, y, z, rx, ry, rz] m / rad, flange → fingertip centre
     max_tilt_deg: float = 5.0
@@ -196,16 +264,16 @@ class URArm:
     """One UR arm; connect() takes control (receive + control), connect_readonly() only listens."""
 
     def __init__(self, config: URConfig, workspace: Workspace, limits: Limits):
-        import rtde_control
-        import rtde_receive
-
-        self._rtde_receive, self._rtde_control = rtde_receive, rtde_control
         self.config, self.workspace, self.limits = config, workspace, limits
-        self._receive: Any = None
-        self._control: Any = None
+        self._receive: URWorker | None = None
+        self._control: URWorker | None = None
         self._hello: ControllerHello | None = None
         self._last_timestamp = -1.0
         self._last_fresh = 0.0
+
+    @property
+    def where(self) -> str:
+        return f"UR controller {self.config.host}"
 
     # connection -------------------------------------------------------------------------------------------
     def connect_readonly(self) -> None:
@@ -214,18 +282,16 @@ class URArm:
             return
         cfg = self.config
         self._hello = rtde_preflight(cfg.host, wire.RTDE_PORT, cfg.timeout_s, cfg.frequency_hz, RECEIVE_VARIABLES)
-        try:
-            self._receive = self._rtde_receive.RTDEReceiveInterface(cfg.host, self._hello.frequency_hz,
-                                                                    RECEIVE_VARIABLES)
-        except RuntimeError as exc:
-            raise DeviceError(f"UR controller {cfg.host}: RTDE receive interface failed: {exc}") from None
+        self._receive = self._start_worker("receive interface", "open_receive", cfg.timeout_s,
+                                           "the RTDE receive interface", host=cfg.host,
+                                           frequency_hz=self._hello.frequency_hz, variables=RECEIVE_VARIABLES)
         deadline = time.monotonic() + cfg.timeout_s
-        while self._receive.getTimestamp() <= 0.0:
+        while self._snapshot()["timestamp"] <= 0.0:
             if time.monotonic() > deadline:
                 self.disconnect()
-                raise DeviceError(f"UR controller {cfg.host}: no RTDE data within {cfg.timeout_s:g} s")
+                raise DeviceError(f"{self.where}: no RTDE data within {cfg.timeout_s:g} s")
             time.sleep(0.005)
-        self._mark_fresh()
+        self._mark_fresh(self._snapshot())
 
     def connect(self) -> None:
         self.connect_readonly()
@@ -233,22 +299,33 @@ class URArm:
             return
         cfg = self.config
         try:
-            self._control = self._rtde_control.RTDEControlInterface(cfg.host, self._hello.frequency_hz)
-            if cfg.tcp_offset is not None:
-                self._control.setTcp(list(cfg.tcp_offset))
-        except RuntimeError as exc:
+            control_preflight(cfg.host, cfg.timeout_s, e_series=self._hello.version[0] >= 5)
+            self._control = self._start_worker(
+                "control interface", "open_control", cfg.control_timeout_s,
+                "the RTDE control interface (script upload)", host=cfg.host, frequency_hz=self._hello.frequency_hz,
+                tcp_offset=list(cfg.tcp_offset) if cfg.tcp_offset is not None else None)
+        except DeviceError:
             self.disconnect()
-            raise DeviceError(f"UR controller {cfg.host}: RTDE control interface failed ({exc}); "
-                              f"{CONTROL_NEEDS}") from None
+            raise
+
+    def _start_worker(self, name: str, op: str, timeout_s: float, what: str, **args) -> URWorker:
+        worker = URWorker(self.where, name).start()
+        try:
+            worker.call(op, timeout_s, what=what, **args)
+        except DeviceError as exc:
+            worker.kill()
+            if type(exc) is DeviceError and name == "control interface":  # ur_rtde refused, with a reason
+                detail = str(exc).removeprefix(f"{self.where}: ")
+                raise DeviceError(f"{self.where}: RTDE control interface failed ({detail}); {CONTROL_NEEDS}"
+                                  ) from None
+            raise
+        return worker
 
     def disconnect(self) -> None:
         control, receive, self._control, self._receive = self._control, self._receive, None, None
-        for interface in (control, receive):
-            if interface is not None:
-                try:
-                    interface.disconnect()
-                except RuntimeError:
-                    pass  # already gone; nothing left to release
+        for worker in (control, receive):
+            if worker is not None:
+                worker.close()  # disconnects ur_rtde in the child; kills it if that hangs
 
     def __enter__(self) -> URArm:
         self.connect()
@@ -258,39 +335,42 @@ class URArm:
         self.disconnect()
 
     # reading ----------------------------------------------------------------------------------------------
-    def _mark_fresh(self) -> None:
-        self._last_timestamp, self._last_fresh = self._receive.getTimestamp(), time.monotonic()
-
-    def _live_receive(self) -> Any:
-        """The receive interface, after checking it is connected and its data still arrive."""
+    def _snapshot(self) -> dict:
         if self._receive is None:
-            raise DeviceError(f"UR controller {self.config.host}: not connected")
-        if not self._receive.isConnected():
-            raise DeviceError(f"UR controller {self.config.host}: lost the RTDE connection")
-        if self._receive.getTimestamp() != self._last_timestamp:
-            self._mark_fresh()
+            raise DeviceError(f"{self.where}: not connected")
+        return self._receive.call("snapshot", self.config.timeout_s, what="reading the RTDE data")
+
+    def _mark_fresh(self, snap: dict) -> None:
+        self._last_timestamp, self._last_fresh = snap["timestamp"], time.monotonic()
+
+    def _live(self) -> dict:
+        """The latest RTDE values, after checking the connection holds and its data still arrive."""
+        snap = self._snapshot()
+        if not snap["connected"]:
+            raise DeviceError(f"{self.where}: lost the RTDE connection")
+        if snap["timestamp"] != self._last_timestamp:
+            self._mark_fresh(snap)
         elif time.monotonic() - self._last_fresh > self.config.timeout_s:
-            raise DeviceError(f"UR controller {self.config.host}: no new RTDE data for "
-                              f"{time.monotonic() - self._last_fresh:.1f} s (controller silent)")
-        return self._receive
+            raise DeviceError(f"{self.where}: no new RTDE data for {time.monotonic() - self._last_fresh:.1f} s "
+                              "(controller silent)")
+        return snap
 
     def tcp_pose(self) -> Pose:
-        vector = list(self._live_receive().getActualTCPPose())
+        vector = list(self._live()["pose"])
         tilt_deg = math.degrees(tool_tilt_rad(vector))
         if tilt_deg > self.config.max_tilt_deg:
-            raise DeviceError(f"UR controller {self.config.host}: the tool is tilted {tilt_deg:.1f}° from "
-                              f"pointing down (max {self.config.max_tilt_deg:g}°); jog it to a top-down pose")
+            raise DeviceError(f"{self.where}: the tool is tilted {tilt_deg:.1f}° from pointing down "
+                              f"(max {self.config.max_tilt_deg:g}°); jog it to a top-down pose")
         return ur_pose_to_topdown(vector, self.config.base)
 
     def state(self) -> ArmState:
         if self._receive is None:
             return ArmState(connected=False, mode="disconnected")
         try:
-            receive = self._live_receive()
+            snap = self._live()
         except DeviceError as exc:
             return ArmState(connected=False, mode="disconnected", detail=str(exc))
-        robot_mode, safety_mode = receive.getRobotMode(), receive.getSafetyMode()
-        bits = int(receive.getSafetyStatusBits())
+        robot_mode, safety_mode, bits = snap["robot_mode"], snap["safety_mode"], snap["safety_bits"]
         detail = (f"robot mode {ROBOT_MODES.get(robot_mode, robot_mode)}, "
                   f"safety {SAFETY_MODES.get(safety_mode, safety_mode)}")
         if bits & BIT_PROTECTIVE_STOPPED:
@@ -310,7 +390,7 @@ class URArm:
             state = self.state()
             details["state"] = state.mode
             if state.connected:
-                details["tcp_pose_base_m_rad"] = [round(v, 4) for v in self._receive.getActualTCPPose()]
+                details["tcp_pose_base_m_rad"] = [round(v, 4) for v in self._snapshot()["pose"]]
         return DeviceInfo(kind="arm", driver="ur_rtde", model="Universal Robots (RTDE)",
                           version=f"controller {_version_text(hello.version)}" if hello else "", details=details)
 
@@ -318,28 +398,66 @@ class URArm:
     def move_linear(self, target: Pose, speed_m_s: float, accel_m_s2: float) -> None:
         check_arm_move(target, speed_m_s, accel_m_s2, self.workspace, self.limits)
         if self._control is None:
-            raise DeviceError(f"UR controller {self.config.host}: connected receive-only; moves need connect()")
+            raise DeviceError(f"{self.where}: connected receive-only; moves need connect()")
         state = self.state()
         if state.mode != "running":
-            raise DeviceError(f"UR controller {self.config.host}: refusing to move in state {state.mode} "
-                              f"({state.detail})")
-        vector = topdown_to_ur_pose(target, self.config.base)
-        done = self._control.moveL(vector, speed_m_s, accel_m_s2, False)
-        after = self.state()
+            raise DeviceError(f"{self.where}: refusing to move in state {state.mode} ({state.detail})")
+        deadline_s = 1.5 * move_duration_s(self.tcp_pose(), target, speed_m_s, accel_m_s2) + self.config.timeout_s
+        to = f"({target.x_m:.3f}, {target.y_m:.3f}, {target.z_m:.3f}) m"
+        try:
+            done = self._control.call("move_l", deadline_s, what=f"moveL to {to}",
+                                      pose=topdown_to_ur_pose(target, self.config.base), speed_m_s=speed_m_s,
+                                      accel_m_s2=accel_m_s2)
+        except DeviceError as exc:
+            stopped = self._emergency_stop()
+            if self._settled_state().protective_stop:
+                raise DeviceError(f"{self.where}: protective stop during the move to {to}; clear it on the "
+                                  "pendant") from None
+            raise DeviceError(f"{exc}; {stopped}") from None
+        after = self.state() if done else self._settled_state()
         if after.protective_stop:
-            raise DeviceError(f"UR controller {self.config.host}: protective stop during the move to "
-                              f"({target.x_m:.3f}, {target.y_m:.3f}, {target.z_m:.3f}) m; clear it on the pendant")
+            raise DeviceError(f"{self.where}: protective stop during the move to {to}; clear it on the pendant")
         if not done:
-            raise DeviceError(f"UR controller {self.config.host}: moveL did not complete ({after.detail})")
+            raise DeviceError(f"{self.where}: moveL did not complete ({after.detail})")
+
+    def _settled_state(self, wait_s: float = 0.5) -> ArmState:
+        """The state after a move ended early: the receive stream may lag the controller's reason (a
+        protective stop) by a few packages, so wait a moment for a state other than running."""
+        deadline = time.monotonic() + min(wait_s, self.config.timeout_s)
+        state = self.state()
+        while state.mode == "running" and time.monotonic() < deadline:
+            time.sleep(0.01)
+            state = self.state()
+        return state
 
     def stop(self) -> None:
-        if self._control is not None:
-            self._control.stopL(self.config.stop_decel_m_s2, False)
+        if self._control is None:
+            return
+        try:
+            self._control.call("stop_l", self.config.timeout_s, what="stopL", decel_m_s2=self.config.stop_decel_m_s2)
+        except DeviceError as exc:
+            raise DeviceError(f"{exc}; {self._emergency_stop()}") from None
+
+    def _emergency_stop(self) -> str:
+        """stopl through a program of its own on the script port, which works while ur_rtde hangs or is gone.
+
+        It replaces ur_rtde's control script on the controller, so the control interface is closed too."""
+        control, self._control = self._control, None
+        if control is not None:
+            control.kill()
+        decel = self.config.stop_decel_m_s2
+        program = f"def clothcli_stop():\n  stopl({decel:g})\nend\n"
+        try:
+            with socket.create_connection((self.config.host, SCRIPT_PORT), timeout=self.config.timeout_s) as sock:
+                sock.sendall(program.encode())
+        except OSError as exc:
+            return f"the stop could not be sent ({exc.strerror or exc}): stop the arm at the pendant"
+        return f"stopped the arm (stopl {decel:g} m/s² to port {SCRIPT_PORT}); connect again to move"
 
 
 def parse_ur_config(spec: DeviceSpec, rig_path: str) -> URConfig:
-    allowed = ("host", "frequency_hz", "timeout_s", "base_in_world", "tcp_offset", "max_tilt_deg",
-               "stop_decel_m_s2")
+    allowed = ("host", "frequency_hz", "timeout_s", "control_timeout_s", "base_in_world", "tcp_offset",
+               "max_tilt_deg", "stop_decel_m_s2")
     params = DeviceParams(spec, rig_path, allowed)
     base_doc = spec.params.get("base_in_world", {}) or {}
     if not isinstance(base_doc, dict):
@@ -353,6 +471,7 @@ def parse_ur_config(spec: DeviceSpec, rig_path: str) -> URConfig:
         host=params.text("host"),
         frequency_hz=params.number("frequency_hz", positive=True) if params.has("frequency_hz") else None,
         timeout_s=params.number("timeout_s", 3.0, positive=True),
+        control_timeout_s=params.number("control_timeout_s", 10.0, positive=True),
         base=base,
         tcp_offset=tuple(params.vector("tcp_offset", 6)) if params.has("tcp_offset") else None,
         max_tilt_deg=params.number("max_tilt_deg", 5.0, positive=True),
@@ -363,8 +482,6 @@ def parse_ur_config(spec: DeviceSpec, rig_path: str) -> URConfig:
 @register("arm", "ur_rtde")
 def build_ur_arm(spec: DeviceSpec, context: RigContext) -> URArm:
     config = parse_ur_config(spec, context.config.path)
-    try:
-        return URArm(config, context.config.workspace, context.config.limits)
-    except ImportError:
-        raise RigConfigError("devices.arm: driver 'ur_rtde' needs the optional extra: pip install 'clothcli[ur]'"
-                             ) from None
+    if importlib.util.find_spec("rtde_receive") is None or importlib.util.find_spec("rtde_control") is None:
+        raise RigConfigError("devices.arm: driver 'ur_rtde' needs the optional extra: pip install 'clothcli[ur]'")
+    return URArm(config, context.config.workspace, context.config.limits)

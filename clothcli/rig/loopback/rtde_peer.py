@@ -1,9 +1,22 @@
 """A UR controller's RTDE server (port 30004) on loopback, speaking RTDE protocol version 2 byte for byte.
 
-It exists so that the receive side of the `ur_rtde` arm driver is tested against the real library talking
-the real wire format, not a mock. It serves the controller's output variables (TCP pose, robot mode, safety
-mode and bits, ...) at the frequency the client asks for, and can be told to enter a protective stop,
-fall silent, or drop the connection.
+It exists so that the `ur_rtde` arm driver is tested against the real library talking the real wire format,
+not a mock. It serves the controller's output variables (TCP pose, robot mode, safety mode and bits, ...) at
+the frequency the client asks for, and can be told to enter a protective stop, fall silent, or drop the
+connection. With `control=True` it is a whole controller for ur_rtde's control interface: the dashboard
+server (29999), the script port (30003) and the uploaded control script's registers (ur_program.py), so a
+real `moveL` through ur_rtde moves the peer's TCP.
+
+Hostile controllers, each found to hang or kill a process that runs ur_rtde directly:
+  `no_pause_ack`             streams data packages but never acknowledges a PAUSE;
+  `silent_after=N`           answers the first N connections, then accepts and says nothing (a controller
+                             that passed the pre-flight handshake and then hung);
+  `malformed_recipe_after=N` after N connections, the output recipe reply has a size field below the header
+                             size (ur_rtde then waits forever inside its constructor);
+  `undersized_packet_after=N` after N connections, a packet with such a size follows the start reply (ur_rtde
+                             throws std::length_error on its receive thread: the process aborts);
+  `reset_clients()`          resets every connection (RST) in the middle of streaming;
+  `dashboard_silent`, `remote_control=False`, `program.never_start`, `program.moves_hang`.
 
 Wire format (Universal Robots, "Real-Time Data Exchange (RTDE) Guide"): every packet is
 `u16 size (big-endian, includes the 3-byte header) | u8 type | payload`; all numbers big-endian.
@@ -26,6 +39,8 @@ Run it by hand: `python -m clothcli.rig.loopback.rtde_peer 127.0.0.11` (commands
 
 from __future__ import annotations
 
+import argparse
+import json
 import select
 import socket
 import struct
@@ -35,7 +50,15 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from clothcli.rig.rtde_wire import HEADER, RTDE_PORT, encode, encode_text_message, encode_values
+from clothcli.rig.loopback.ur_ports import (
+    DASHBOARD_PORT,
+    SCRIPT_PORT,
+    LineServer,
+    receive_script,
+    serve_dashboard,
+)
+from clothcli.rig.loopback.ur_program import ControlProgram
+from clothcli.rig.rtde_wire import HEADER, RTDE_PORT, decode_values, encode, encode_text_message, encode_values
 
 # RTDE robot_mode and safety_mode values (RTDE guide, "Field names and associated types")
 ROBOT_MODE_RUNNING = 7
@@ -82,13 +105,20 @@ class ControllerState:
     safety_status_bits: int = SAFETY_BIT_NORMAL
     runtime_state: int = 1  # STOPPED
     start_time: float = field(default_factory=time.monotonic)
+    program: ControlProgram = field(default_factory=ControlProgram)
 
     def value(self, name: str):
         if name == "timestamp":
             return time.monotonic() - self.start_time
         if name in ("actual_TCP_pose", "target_TCP_pose"):
             return self.tcp_pose
-        if name in ("robot_mode", "safety_mode", "safety_status_bits", "runtime_state"):
+        if name == "runtime_state":
+            return 2 if self.program.running else self.runtime_state  # PLAYING while a program runs
+        if name == "robot_status_bits":
+            return 1 | (2 if self.program.running else 0)  # bit 0 power on, bit 1 program running
+        if name == "output_int_register_0":
+            return self.program.state_register
+        if name in ("robot_mode", "safety_mode", "safety_status_bits"):
             return getattr(self, name)
         kind = OUTPUT_TYPES[name]
         zeros = {"VECTOR6D": [0.0] * 6, "VECTOR3D": [0.0] * 3, "VECTOR6INT32": [0] * 6, "VECTOR6UINT32": [0] * 6}
@@ -99,13 +129,22 @@ class RTDEPeer:
     """The RTDE server of one simulated UR controller, bound to host:30004 (each test its own 127.0.0.x)."""
 
     def __init__(self, host: str = "127.0.0.11", port: int = RTDE_PORT, controller_version=(5, 11, 1, 108),
-                 max_rate_hz: float = 500.0):
+                 max_rate_hz: float = 500.0, control: bool = False, no_pause_ack: bool = False,
+                 silent_after: int | None = None, malformed_recipe_after: int | None = None,
+                 undersized_packet_after: int | None = None, dashboard_silent: bool = False,
+                 remote_control: bool = True):
         self.host, self.port = host, port
         self.controller_version = controller_version
         self.max_rate_hz = max_rate_hz
         self.state = ControllerState()
         self.lock = threading.Lock()
         self.silent = False  # accept connections, never answer (a hung controller)
+        self.control, self.no_pause_ack = control, no_pause_ack
+        self.silent_after, self.malformed_recipe_after = silent_after, malformed_recipe_after
+        self.undersized_packet_after = undersized_packet_after
+        self.dashboard_silent, self.remote_control = dashboard_silent, remote_control
+        self.connections = 0
+        self._ports: list[LineServer] = []
         self.received: list[tuple[str, bytes]] = []  # every client packet, for tests
         self.data_packages_sent = 0
         self._server: socket.socket | None = None
@@ -120,6 +159,8 @@ class RTDEPeer:
 
     def protective_stop(self, stopped: bool = True) -> None:
         with self.lock:
+            if stopped:
+                self.state.program.halt(stop_program=True)  # the controller stops the running program
             self.state.safety_mode = SAFETY_MODE_PROTECTIVE_STOP if stopped else SAFETY_MODE_NORMAL
             bits = SAFETY_BIT_PROTECTIVE_STOPPED | SAFETY_BIT_STOPPED_DUE_TO_SAFETY
             self.state.safety_status_bits = bits if stopped else SAFETY_BIT_NORMAL
@@ -141,10 +182,34 @@ class RTDEPeer:
         server.settimeout(0.1)
         self._server = server
         self._spawn(self._accept_loop)
+        if self.control:
+            self._ports = [
+                LineServer(self.host, DASHBOARD_PORT, lambda conn: serve_dashboard(
+                    conn, self.controller_version, lambda: self.remote_control, lambda: self.dashboard_silent,
+                    self._stop)).start(),
+                LineServer(self.host, SCRIPT_PORT, self._script).start(),
+            ]
         return self
+
+    def _script(self, conn: socket.socket) -> None:
+        text = receive_script(conn)
+        with self.lock:
+            self.state.program.script_received(text)
+
+    def reset_clients(self) -> None:
+        """Reset every RTDE connection (RST, not a clean close), as a crashing controller does mid-stream."""
+        for client in list(self._clients):
+            try:
+                client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            except OSError:
+                pass
+            client.close()
+        self._clients.clear()
 
     def stop(self) -> None:
         self._stop.set()
+        for port in self._ports:
+            port.stop()
         if self._server is not None:
             _close(self._server)
         self.drop_clients()
@@ -172,7 +237,8 @@ class RTDEPeer:
                 return
             client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._clients.append(client)
-            self._spawn(self._serve, client)
+            self.connections += 1
+            self._spawn(self._serve, client, self.connections)
 
     def _broadcast(self, packet: bytes) -> None:
         for client in list(self._clients):
@@ -182,8 +248,9 @@ class RTDEPeer:
                 pass
 
     # --- one client --------------------------------------------------------------------------------
-    def _serve(self, client: socket.socket) -> None:
-        session = _Session()
+    def _serve(self, client: socket.socket, index: int) -> None:
+        session = _Session(index=index)
+        silent = self.silent_after is not None and index > self.silent_after
         client.settimeout(0.02)
         buffer = b""
         try:
@@ -201,11 +268,11 @@ class RTDEPeer:
                         break
                     packet_type, payload, buffer = chr(type_byte), buffer[HEADER.size:size], buffer[size:]
                     self.received.append((packet_type, payload))
-                    if not self.silent:
+                    if not (self.silent or silent):
                         reply = self._answer(session, packet_type, payload)
                         if reply:
                             client.sendall(reply)
-                if session.streaming and not self.silent:
+                if session.streaming and not (self.silent or silent):
                     self._stream(client, session)
         except OSError:
             return
@@ -219,6 +286,9 @@ class RTDEPeer:
             return encode("V", bytes([1 if version in (1, 2) else 0]))
         if packet_type == "v":
             return encode("v", struct.pack(">IIII", *self.controller_version))
+        later = session.index
+        if packet_type == "O" and self.malformed_recipe_after is not None and later > self.malformed_recipe_after:
+            return HEADER.pack(1, ord("O"))  # a size field below the header's own 3 bytes
         if packet_type == "O":
             frequency_hz = struct.unpack(">d", payload[:8])[0] if session.protocol_version == 2 else 125.0
             names_raw = payload[8:] if session.protocol_version == 2 else payload
@@ -232,15 +302,30 @@ class RTDEPeer:
         if packet_type == "I":
             names = [n for n in payload.decode().split(",") if n]
             types = [INPUT_TYPES.get(n, "NOT_FOUND") for n in names]
-            return encode("I", bytes([0 if "NOT_FOUND" in types else 2]) + ",".join(types).encode())
+            if "NOT_FOUND" in types:
+                return encode("I", bytes([0]) + ",".join(types).encode())
+            recipe_id = len(session.input_recipes) + 1
+            session.input_recipes[recipe_id] = (names, types)
+            return encode("I", bytes([recipe_id]) + ",".join(types).encode())
         if packet_type == "S":
             session.streaming = bool(session.names)
             session.next_send = time.monotonic()
-            return encode("S", bytes([1 if session.streaming else 0]))
+            reply = encode("S", bytes([1 if session.streaming else 0]))
+            if self.undersized_packet_after is not None and later > self.undersized_packet_after:
+                reply += HEADER.pack(1, ord("U"))
+            return reply
         if packet_type == "P":
+            if self.no_pause_ack:
+                return b""  # and keeps streaming
             session.streaming = False
             return encode("P", bytes([1]))
-        return b""  # input data packages ('U' from the client) and unknown types get no reply
+        if packet_type == "U" and payload and payload[0] in session.input_recipes:
+            names, types = session.input_recipes[payload[0]]
+            values = dict(zip(names, decode_values(types, payload[1:]), strict=True))
+            with self.lock:
+                self.state.tcp_pose = self.state.program.advance(self.state.tcp_pose, time.monotonic())
+                self.state.program.on_inputs(values, self.state.tcp_pose, time.monotonic())
+        return b""  # unknown types get no reply
 
     def _stream(self, client: socket.socket, session: _Session) -> None:
         now = time.monotonic()
@@ -249,6 +334,7 @@ class RTDEPeer:
             return
         session.next_send = max(session.next_send + session.period_s, now)
         with self.lock:
+            self.state.tcp_pose = self.state.program.advance(self.state.tcp_pose, now)  # a moveL goes on
             values = [self.state.value(name) for name in session.names]
         body = bytes([session.recipe_id]) + encode_values(session.types, values)
         client.sendall(encode("U", body))
@@ -257,6 +343,8 @@ class RTDEPeer:
 
 @dataclass
 class _Session:
+    index: int = 1  # 1 for the peer's first connection
+    input_recipes: dict[int, tuple[list[str], list[str]]] = field(default_factory=dict)
     protocol_version: int = 1
     recipe_id: int = 0
     names: list[str] = field(default_factory=list)
@@ -274,7 +362,8 @@ def _close(sock: socket.socket) -> None:
     sock.close()
 
 
-COMMANDS_HELP = "commands on stdin: pose X Y Z RX RY RZ | protective_stop | clear_stop | silent | drop | quit"
+COMMANDS_HELP = ("commands on stdin: pose X Y Z RX RY RZ | protective_stop | clear_stop | silent | drop | reset | "
+                 "moves_hang | stats | quit")
 
 
 def serve_stdin(peer: RTDEPeer, stdin, stdout) -> None:
@@ -301,6 +390,19 @@ def serve_stdin(peer: RTDEPeer, stdin, stdout) -> None:
             peer.silent = True
         elif command == "drop":
             peer.drop_clients()
+        elif command == "reset":
+            peer.reset_clients()
+        elif command == "moves_hang":
+            with peer.lock:
+                peer.state.program.moves_hang = True
+        elif command == "stats":
+            with peer.lock:
+                program = peer.state.program
+                stats = {"connections": peer.connections, "commands": program.commands,
+                         "stop_scripts": program.stop_scripts, "stop_script_at_s": program.stop_script_at_s,
+                         "program_running": program.running, "tcp_pose": peer.state.tcp_pose}
+            print(f"ok stats {json.dumps(stats)}", file=stdout, flush=True)
+            continue
         elif command == "quit":
             break
         else:
@@ -313,13 +415,13 @@ def serve_stdin(peer: RTDEPeer, stdin, stdout) -> None:
 class PeerProcess:
     """An RTDEPeer in a child process (see serve_stdin for why), steered by line commands; for tests and demos."""
 
-    def __init__(self, host: str, timeout_s: float = 10.0):
-        self.host, self.timeout_s = host, timeout_s
+    def __init__(self, host: str, timeout_s: float = 10.0, options: tuple[str, ...] = ()):
+        self.host, self.timeout_s, self.options = host, timeout_s, tuple(options)
         self.process: subprocess.Popen | None = None
 
     def start(self) -> PeerProcess:
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "clothcli.rig.loopback.rtde_peer", self.host],
+            [sys.executable, "-m", "clothcli.rig.loopback.rtde_peer", self.host, *self.options],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
         line = self._read_line()
@@ -349,6 +451,10 @@ class PeerProcess:
             raise RuntimeError(f"RTDE peer on {self.host}: {text!r} → {answer!r}")
         return answer
 
+    def stats(self) -> dict:
+        """What the controller saw: connections, the control script's commands, emergency-stop programs."""
+        return json.loads(self.command("stats").split(" ", 2)[2])
+
     def stop(self) -> None:
         process, self.process = self.process, None
         if process is None:
@@ -371,5 +477,26 @@ class PeerProcess:
         self.stop()
 
 
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="A UR controller's RTDE server (and with --control its dashboard "
+                                                 "and script ports) on loopback, steered from stdin.")
+    parser.add_argument("host", nargs="?", default="127.0.0.11")
+    parser.add_argument("--control", action="store_true", help="also serve ur_rtde's control interface")
+    parser.add_argument("--no-pause-ack", action="store_true")
+    parser.add_argument("--silent-after", type=int)
+    parser.add_argument("--malformed-recipe-after", type=int)
+    parser.add_argument("--undersized-packet-after", type=int)
+    parser.add_argument("--dashboard-silent", action="store_true")
+    parser.add_argument("--local-control", action="store_true", help="the dashboard says: not in remote control")
+    parser.add_argument("--never-start", action="store_true", help="the uploaded control script never runs")
+    args = parser.parse_args(argv)
+    peer = RTDEPeer(args.host, control=args.control, no_pause_ack=args.no_pause_ack, silent_after=args.silent_after,
+                    malformed_recipe_after=args.malformed_recipe_after,
+                    undersized_packet_after=args.undersized_packet_after, dashboard_silent=args.dashboard_silent,
+                    remote_control=not args.local_control)
+    peer.state.program.never_start = args.never_start
+    serve_stdin(peer, sys.stdin, sys.stdout)
+
+
 if __name__ == "__main__":
-    serve_stdin(RTDEPeer(sys.argv[1] if len(sys.argv) > 1 else "127.0.0.11"), sys.stdin, sys.stdout)
+    main()
