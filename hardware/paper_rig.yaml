@@ -34,7 +34,8 @@ devices:
     driver: ur_rtde           # needs the optional extra: pip install 'clothcli[ur]'
     host: 192.168.1.10        # the controller's IP address (RTDE port 30004 is fixed)
     frequency_hz: 125         # RTDE rate, Hz (a CB3 UR5 streams at most 125 Hz; e-Series 500)
-    timeout_s: 3.0            # s: handshake replies, first data, longest gap in the data stream
+    timeout_s: 3.0            # s: handshakes, each ur_rtde call, longest gap in the data, a move's margin
+    control_timeout_s: 10.0   # s: the control interface's start (ur_rtde waits up to 5 s for its script)
     base_in_world:            # the robot base in the world frame; its z axis must be vertical
       x_m: 0.0                # m
       y_m: 0.55               # m: base behind the table, opposite the camera
