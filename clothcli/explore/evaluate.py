@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 
 from clothcli.collect.session import StopRequest
-from clothcli.errors import ClothError, DeviceError
+from clothcli.errors import ClothError, DeviceError, ModelError
 from clothcli.explore.compare import Comparison, paired_grips
 from clothcli.explore.decision import Decision
 from clothcli.explore.loop import ExploreModels, ExploreSettings, explore_garment
-from clothcli.learn.checkpoint import load_checkpoint
-from clothcli.learn.splits import Split
+from clothcli.learn.checkpoint import load_checkpoint, model_split
+from clothcli.learn.splits import Split, garment_list, split_conflicts
 from clothcli.schema import Schema
 from clothcli.store.catalog import Catalog
 
@@ -139,6 +139,18 @@ class TableThree:
 Event = Callable[[str, dict[str, Any]], None]
 
 
+def check_model_splits(models: ExploreModels) -> None:
+    """A depth model trained on the tactile model's unseen garments would have seen the evaluation's cloth."""
+    tactile, depth = model_split(models.tactile.path), model_split(models.depth.path)
+    if tactile is None or depth is None or tactile.test_hash == depth.test_hash:
+        return
+    leaked = split_conflicts(depth, tactile)
+    if leaked:
+        raise ModelError(f"--depth-model {models.depth.path}: it trained on garments {garment_list(leaked)}, "
+                         f"which the tactile model holds out as unseen (test set {tactile.test_hash}); train "
+                         "the depth model on the tactile model's split: --split-file with its split.json")
+
+
 def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int], repeats: int, seed: int,
                    settings: ExploreSettings, schema: Schema, compare: bool = False, stop: StopRequest | None = None,
                    on_event: Event | None = None) -> TableThree:
@@ -146,6 +158,7 @@ def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int],
     followed by the same number of random-choice grips on the same seed (same cloth, same sensor)."""
     from clothcli.collect.policies import policy_by_name
 
+    check_model_splits(models)
     stop = stop or StopRequest()
     emit = on_event or (lambda kind, payload: None)
     result = TableThree(list(garments), repeats, seed, settings, {p.key: p.name for p in schema.properties},

@@ -5,12 +5,19 @@ Garments, not iterations, are held out for the test set, so "unseen" means a gar
 touched. The test garments are drawn per textile type (stratified, seeded) so that they cover the types,
 as the paper's hand-made division did. The split is saved with the model (iteration files by their path
 relative to the dataset root: paths are stable, catalog row ids are not) and can be fixed from a file.
+
+Models know where their split came from: a model stores its split and a hash of its test-garment set
+(`garment_set_hash`), and `split_conflicts` says where two models' splits disagree on which garments are
+unseen: a model started from another (`train --pretrained`) or paired with another (`explore --evaluate`)
+must never have trained on the garments the other is tested on.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -48,6 +55,10 @@ class Split:
         self._pool = set(self.pool_garments)
         self._val = set(self.val_paths)
 
+    @property
+    def test_hash(self) -> str:
+        return garment_set_hash(self.test_garments)
+
     def to_dict(self) -> dict:
         return {k: v for k, v in asdict(self).items() if not k.startswith("_")}
 
@@ -64,6 +75,29 @@ class Split:
 
     def save(self, path: Path) -> None:
         durable.write_text(path, json.dumps(self.to_dict(), indent=1))
+
+
+def garment_set_hash(garments: Iterable[int]) -> str:
+    """A short, order-free fingerprint of a set of garment ids (sha256 of the sorted ids)."""
+    text = ",".join(str(g) for g in sorted({int(g) for g in garments}))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def split_conflicts(trained: Split, tested: Split) -> list[int]:
+    """Garments the `trained` split trained on (its pool) that the `tested` split holds out as unseen."""
+    return sorted(set(trained.pool_garments) & set(tested.test_garments))
+
+
+def check_split_garments(split: Split, known_garments: Iterable[int], source: str) -> None:
+    """Every garment a split file names must be in the catalog (a typo would silently shrink a set)."""
+    missing = sorted((set(split.pool_garments) | set(split.test_garments)) - {int(g) for g in known_garments})
+    if missing:
+        raise ClothError(f"{source}: garments {garment_list(missing)} are not in the catalog")
+
+
+def garment_list(garments: list[int], n: int = 12) -> str:
+    shown = ", ".join(str(g) for g in garments[:n])
+    return shown + (f" and {len(garments) - n} more" if len(garments) > n else "")
 
 
 def load_split_file(path: str | Path) -> Split:

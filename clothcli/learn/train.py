@@ -23,7 +23,13 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from clothcli.errors import ClothError, ModelError
 from clothcli.learn import ddp
-from clothcli.learn.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
+from clothcli.learn.checkpoint import (
+    CHECKPOINT_FILE,
+    check_pretrained_split,
+    load_checkpoint,
+    save_checkpoint,
+    split_provenance,
+)
 from clothcli.learn.datasets import (
     CONTACT_INDEX_FILE,
     MISSING,
@@ -37,7 +43,7 @@ from clothcli.learn.datasets import (
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
-from clothcli.learn.splits import SPLIT_MODES, Split, load_split_file, make_split
+from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.schema import Schema, load_schema
 from clothcli.store import durable
 from clothcli.store.catalog import Catalog, utc_now
@@ -89,7 +95,10 @@ class TrainResult:
 
 def split_for(catalog: Catalog, schema: Schema, config: TrainConfig) -> Split:
     if config.split_file:
-        return load_split_file(config.split_file)
+        split = load_split_file(config.split_file)
+        check_split_garments(split, [g["garment_id"] for g in catalog.garments()],
+                             f"--split-file {config.split_file}")
+        return split
     rows = catalog.iterations()
     splits = {int(g["garment_id"]): g.get("split") for g in catalog.garments()}
     return make_split(garment_strata(catalog, schema), [(r.garment_id, r.path, r.effective_valid) for r in rows],
@@ -192,6 +201,8 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     parts = partition(samples, split)
     if not parts["train"]:
         raise ClothError("the split leaves no training iterations; collect more data or check --split-file")
+    if config.pretrained and not previous:
+        check_pretrained_split(config.pretrained, split)
     spec = arch_spec(config.arch)
     heads = head_sizes(config.network, schema)
     keys, sizes = list(heads), list(heads.values())
@@ -295,6 +306,7 @@ def _payload(model, optimizer, config: TrainConfig, schema: Schema, split: Split
         "network": config.network, "arch": config.arch, "input_hw": list(input_hw),
         "head_keys": keys, "head_sizes": sizes, "schema": schema.tag(), "config": asdict(config),
         "split": split.to_dict(), "epoch": epoch, "epochs_planned": config.epochs, "history": history,
+        **split_provenance(split),
         "trained_s": trained_s, "counts": counts, "data_root": str(Path(root).resolve()), "saved_at": utc_now(),
         "model_state": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "optimizer_state": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
