@@ -53,10 +53,27 @@ def test_ctrl_c_finishes_the_iteration_in_flight(tmp_path):
 
 
 def test_second_ctrl_c_abandons_the_iteration_and_leaves_no_partial_file(tmp_path):
-    proc, root = _start(tmp_path)
+    """Both Ctrl-Cs land while iteration 1 is certainly in flight: held (CLOTHCLI_FAULT) with its file
+    staged under its temporary name. The first would let it finish; the second abandons it."""
+    rig = sim_rig_file(tmp_path)
+    root = tmp_path / "data"
+    env = {**os.environ, "COLUMNS": "100", "CLOTHCLI_FAULT": "staged:pause=60:2"}
+    proc = subprocess.Popen([CLI, "--data", str(root), "collect", "--garment", "42", "--iterations", "30",
+                             "--seed", "2", "--rig", str(rig)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in proc.stderr:  # until iteration 1 is held mid-commit
+        seen.append(line)
+        if "clothcli-fault: paused at staged" in line:
+            break
+    assert [p for p in root.rglob("*") if is_partial(p)], "".join(seen)  # its temporary file is there
     proc.send_signal(signal.SIGINT)
-    time.sleep(0.05)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
+    _, rest = proc.communicate(timeout=60)
+    stderr = "".join(seen) + rest
     assert proc.returncode == 130
-    _assert_clean_and_interrupted(root, stderr)
+    assert "iteration 1 was abandoned (no file)" in stderr
+    session_id, done = _assert_clean_and_interrupted(root, stderr)
+    assert done == 1  # iteration 0 only: the abandoned one has neither a row nor a file
+    assert not list(root.rglob("iter_0001.h5"))

@@ -1,5 +1,7 @@
 """`clothcli collect` on the simulated rig: files, catalog rows, sim ground truth, resume, bad input."""
 
+import re
+
 import numpy as np
 import pytest
 from collect_rigs import sim_rig_file
@@ -38,7 +40,10 @@ def test_collect_five_iterations_on_a_fresh_setup(tmp_path, capsys):
     assert run(["--data", str(tmp_path), "data", "check"]) == 0
     capsys.readouterr()
     assert run(["--data", str(tmp_path), "data", "info"]) == 0
-    assert "5" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # garment 42: simulated, 1 session, 5 iterations, then valid / invalid / unreviewed / usable
+    usable = sum(r.contact for r in rows)
+    assert re.search(rf"^\s*42\s+sim\s+1\s+5\s+0\s+0\s+5\s+{usable}\s", out, re.M), out
 
 
 def test_stop_request_then_resume_gives_the_uninterrupted_session(tmp_path):

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import cv2
+import numpy as np
 import pytest
 import torch
 from factories import make_record
@@ -13,7 +15,7 @@ from learn_store import make_learn_store
 from clothcli.cli.app import run
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.checkpoint import CHECKPOINT_FILE
-from clothcli.learn.infer import CONFIDENCE_THRESHOLD, load_model, predict_frames, score_patches
+from clothcli.learn.infer import CONFIDENCE_THRESHOLD, Prediction, load_model, predict_frames, score_patches
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
 
@@ -33,6 +35,15 @@ def trained(tmp_path_factory):
     return root, models
 
 
+def _labelled_counts(root, model_dir) -> dict[str, int]:
+    """Iterations each set of a tactile model's split scores: the effectively valid ones (all labelled here)."""
+    split = json.loads((model_dir / "split.json").read_text())
+    with Catalog.open(root) as catalog:
+        rows = [r for r in catalog.iterations() if r.effective_valid and r.n_frames > 0]
+    return {"seen": sum(r.path in set(split["val_paths"]) for r in rows),
+            "unseen": sum(r.garment_id in set(split["test_garments"]) for r in rows)}
+
+
 def _first_iteration(root):
     with Catalog.open(root) as catalog:
         return root / next(r.path for r in catalog.iterations() if r.effective_valid)
@@ -47,13 +58,19 @@ def test_eval_writes_table_two_as_json_markdown_and_png(trained, tmp_path, capsy
     doc = json.loads(js.read_text())
     assert [d["input"] for d in doc] == ["image", "video"]
     schema = load_schema()
-    for d in doc:
+    for d, network in zip(doc, ("tactile", "video"), strict=True):
         assert [s["key"] for s in d["scores"]["unseen"]] == schema.keys()
         assert d["chance"]["textile_type"] == pytest.approx(0.05)
-        for s in d["scores"]["seen"] + d["scores"]["unseen"]:
-            assert sum(map(sum, s["confusion"])) == s["n"]
-            assert s["accuracy"] is None or 0.0 <= s["accuracy"] <= 1.0
-        assert d["counts"]["test"] > 0 and d["counts"]["val"] > 0
+        expected_n = _labelled_counts(root, models[network])
+        for set_name in ("seen", "unseen"):
+            for s in d["scores"][set_name]:
+                confusion = np.array(s["confusion"])
+                assert s["n"] == confusion.sum() == expected_n[set_name] > 0  # every labelled iteration of the set
+                assert s["accuracy"] == pytest.approx(np.trace(confusion) / s["n"])
+                assert s["majority"] == pytest.approx(confusion.sum(1).max() / s["n"])
+            accuracies = [s["accuracy"] for s in d["scores"][set_name]]
+            assert d[f"mean_accuracy_{set_name}"] == pytest.approx(np.mean(accuracies))
+        assert d["counts"]["test"] == expected_n["unseen"] and d["counts"]["val"] == expected_n["seen"]
     text = md.read_text()
     assert "| Property | Chance | Seen image | Seen video | Unseen image | Unseen video |" in text
     assert "Washing method" in text
@@ -67,9 +84,15 @@ def test_eval_depth_reports_success_rates(trained, tmp_path):
     assert run(["--data", str(root), "eval", str(models["depth"]), "--json", str(js), "--workers", "0",
                 "--png", str(tmp_path / "d.png")]) == 0
     grip = json.loads(js.read_text())[0]["grip"]
-    for set_name in ("seen", "unseen"):
+    split = json.loads((models["depth"] / "split.json").read_text())
+    with Catalog.open(root) as catalog:
+        rows = catalog.iterations()
+    sets = {"seen": [r for r in rows if r.path in set(split["val_paths"])],
+            "unseen": [r for r in rows if r.garment_id in set(split["test_garments"])]}
+    for set_name, members in sets.items():
         g = grip[set_name]
-        assert g["chance"] == 0.5 and 0.0 <= g["random_choice"] <= 1.0 and g["n"] > 0
+        assert g["chance"] == 0.5 and g["n"] == len(members) > 0
+        assert g["random_choice"] == pytest.approx(np.mean([r.effective_valid for r in members]))
 
 
 def test_infer_one_recording_prints_all_eleven_properties(trained, capsys):
@@ -123,7 +146,14 @@ def test_library_functions_for_the_explorer(trained):
     tactile = load_model(models["tactile"])
     rec = make_record(n_frames=8)
     pred = predict_frames(tactile, rec.frames_rgb, rec.background_rgb)
-    assert pred.contact and len(pred.properties) == 11 and pred.confident in (True, False)
+    assert pred.contact and len(pred.properties) == 11
+    washing = pred.get("washing_method")
+    assert washing.probability == pytest.approx(max(washing.probabilities))
+    assert pred.confident == (washing.probability >= CONFIDENCE_THRESHOLD)
+    for p, expected in ((CONFIDENCE_THRESHOLD - 0.01, False), (CONFIDENCE_THRESHOLD, True)):
+        doubtful = dataclasses.replace(washing, probability=p)
+        others = [q for q in pred.properties if q.key != "washing_method"]
+        assert Prediction(pred.source, [*others, doubtful]).confident is expected
     depth = load_model(models["depth"])
     scores = score_patches(depth, [rec.depth_patch_m, rec.depth_patch_m * float("nan")])
     assert scores.shape == (2,) and ((scores >= 0) & (scores <= 1)).all()

@@ -90,12 +90,15 @@ def test_unknown_cells_do_not_make_fake_wrinkles():
     assert len(cands) == 0
 
 
-def test_merge_keeps_candidates_apart():
+@pytest.mark.parametrize("separation_m", [0.008, 0.02])
+def test_merge_keeps_candidates_apart(separation_m):
+    """No two candidates closer than the configured separation, and the ridge still gets several."""
     grid = _analytic_grid(ridge(np.deg2rad(15)))
-    cands = wrinkle_candidates(grid, REACH, params=CandidateParams(min_separation_m=0.02))
+    cands = wrinkle_candidates(grid, REACH, params=CandidateParams(min_separation_m=separation_m))
     pts = np.stack([cands.x_m, cands.y_m], 1)
     d = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1)) + np.eye(len(pts))
-    assert d.min() > 0.02 / 2**0.5 * 0.5
+    assert len(pts) >= 5
+    assert d.min() >= separation_m - 1e-9
 
 
 def test_gripper_yaw_is_perpendicular_and_wrapped():
