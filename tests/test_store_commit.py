@@ -230,9 +230,10 @@ def test_an_injected_failure_at_each_step_leaves_a_consistent_store(tmp_path, ca
     _check_clean(root, capsys)
 
 
-def test_resume_recovers_finished_data_left_under_a_temporary_name(tmp_path, capsys):
+@pytest.mark.parametrize("how", ["resume", "check --fix"])
+def test_finished_data_left_under_a_temporary_name_is_recovered(tmp_path, capsys, how):
     """After a power loss under the old order (row committed, rename not yet on the disk) the data lies
-    complete under its temporary name: it is put in place, never deleted."""
+    complete under its temporary name: `--resume` and `data check --fix` put it in place, never delete it."""
     root = tmp_path / "data"
     cat = _new_session(root)
     rec = make_record(session_id=SESSION, iteration_index=0, n_frames=5)
@@ -242,27 +243,17 @@ def test_resume_recovers_finished_data_left_under_a_temporary_name(tmp_path, cap
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     temp = final.with_name(f".{final.name}.{int(dead.stdout)}.partial")
     final.rename(temp)
-    reconcile_session(cat, 42, SESSION)
+    if how == "resume":
+        reconcile_session(cat, 42, SESSION)
+        cat.close()
+    else:
+        cat.close()
+        capsys.readouterr()
+        assert run(["--data", str(root), "data", "check", "--fix"]) == 0
+        assert "fix: recovered recordings/g0042/g0042-c-commit/iter_0000.h5" in capsys.readouterr().out
     assert final.exists() and not temp.exists()
     assert read_iteration(final).n_frames == 5
-    cat.close()
     _check_clean(root, capsys)
-
-
-def test_check_fix_recovers_it_too(tmp_path, capsys):
-    root = tmp_path / "data"
-    cat = _new_session(root)
-    rec = make_record(session_id=SESSION, iteration_index=0, n_frames=5)
-    final = cat.session_dir(42, SESSION) / iteration_filename(0)
-    write_iteration(final, rec)
-    cat.add_iteration(rec, final)
-    cat.close()
-    final.rename(final.with_name(f".{final.name}.999999999.partial"))
-    capsys.readouterr()
-    assert run(["--data", str(root), "data", "check", "--fix"]) == 0
-    assert "fix: recovered recordings/g0042/g0042-c-commit/iter_0000.h5" in capsys.readouterr().out
-    _check_clean(root, capsys)
-    assert read_iteration(final).n_frames == 5
 
 
 def _durable_writes(monkeypatch) -> list[tuple[str, str]]:

@@ -54,6 +54,7 @@ from clothcli.rig.loopback.ur_ports import (
     DASHBOARD_PORT,
     SCRIPT_PORT,
     LineServer,
+    listening_socket,
     receive_script,
     serve_dashboard,
 )
@@ -175,12 +176,7 @@ class RTDEPeer:
 
     # --- lifecycle -----------------------------------------------------------------------------------
     def start(self) -> RTDEPeer:
-        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        server.bind((self.host, self.port))
-        server.listen(4)
-        server.settimeout(0.1)
-        self._server = server
+        self._server = listening_socket(self.host, self.port)
         self._spawn(self._accept_loop)
         if self.control:
             self._ports = [

@@ -35,6 +35,16 @@ def dashboard_answer(line: str, version: tuple[int, int, int, int], remote_contr
     return f"could not understand: '{command}'"
 
 
+def listening_socket(host: str, port: int) -> socket.socket:
+    """A TCP listener on host:port whose accept() wakes every 0.1 s (so its loop can see a stop)."""
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind((host, port))
+    server.listen(4)
+    server.settimeout(0.1)
+    return server
+
+
 class LineServer:
     """A TCP listener that hands each accepted connection to `serve(conn)` on a thread of its own."""
 
@@ -45,12 +55,7 @@ class LineServer:
         self._conns: list[socket.socket] = []
 
     def start(self) -> LineServer:
-        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        server.bind((self.host, self.port))
-        server.listen(4)
-        server.settimeout(0.1)
-        self._server = server
+        self._server = listening_socket(self.host, self.port)
         threading.Thread(target=self._accept, daemon=True, name=f"ur-port-{self.port}").start()
         return self
 
