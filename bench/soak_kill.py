@@ -4,6 +4,7 @@ beside them, and count what the store lost.
     .venv/bin/python bench/soak_kill.py --kills 100 [--seed 2018] [--data DIR] [--fix-every 0.5]
                                         [--targeted 0.3] [--tactile 160x120]
 
+Rounds go on until `--kills` SIGKILLs have landed (a round whose collector finished first does not count).
 Each round starts `clothcli collect` (a new session, or `--resume` of the unfinished one), waits until it
 works on its iterations, and kills it: at a uniformly random moment (most rounds), or, for `--targeted` of
 the rounds, at a random step of the commit of a random iteration (CLOTHCLI_FAULT=step:kill:n, the hook of
@@ -212,6 +213,10 @@ def close_out(root: Path, tally: Tally) -> None:
         tally.failed.append("closing data check --deep found errors:\n" + deep.stdout[-1500:])
 
 
+def killed(tally: Tally) -> int:
+    return sum(v for k, v in tally.kills.items() if k != "finished before the kill")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=100)
@@ -229,17 +234,18 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     tally, seen = Tally(), {}
     t0 = time.monotonic()
-    for round_no in range(args.kills):
+    round_no = 0
+    while killed(tally) < args.kills and round_no < 3 * args.kills:
         outcome = one_round(root, rig, rng, round_no, args, tally)
         audit(root, seen, tally)
-        print(f"round {round_no + 1:3d}/{args.kills}: {outcome}; {len(seen)} finished files, "
+        round_no += 1
+        print(f"round {round_no:3d} (kill {killed(tally)}/{args.kills}): {outcome}; {len(seen)} finished files, "
               f"lost {len(tally.lost)}, unreadable {len(tally.unreadable)}", flush=True)
     close_out(root, tally)
     audit(root, seen, tally)
     elapsed = time.monotonic() - t0
-    kills = sum(v for k, v in tally.kills.items() if k != "finished before the kill")
-    print(f"\nsoak: {args.kills} rounds, {kills} SIGKILLs of clothcli collect ({tally.fix_beside} with data check "
-          f"--fix beside), {len(seen)} finished files, {elapsed / 60:.1f} min")
+    print(f"\nsoak: {round_no} rounds, {killed(tally)} SIGKILLs of clothcli collect ({tally.fix_beside} with "
+          f"data check --fix beside), {len(seen)} finished files, {elapsed / 60:.1f} min")
     for where, n in sorted(tally.kills.items()):
         print(f"  {where}: {n}")
     print(f"  finished files waiting for their row right after a kill (indexed later): {tally.awaiting_index}")

@@ -98,6 +98,8 @@ def test_movel_and_stopl_through_ur_rtde_move_the_controllers_tcp():
         arm.connect()
         try:
             arm.move_linear(Pose(0.1, -0.3, 0.25, 0.0), 0.1, 0.5)
+            # the receive stream (another connection, 50 Hz) shows the arrival a package or two later
+            assert wait_for(lambda: abs(arm.tcp_pose().z_m - 0.25) < 1e-6)
             assert arm.tcp_pose().as_array() == pytest.approx([0.1, -0.3, 0.25, 0.0], abs=1e-6)
             arm.stop()
             stats = peer.stats()
