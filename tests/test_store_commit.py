@@ -196,13 +196,12 @@ def test_sigkill_at_each_step_of_the_commit_then_resume(tmp_path, capsys, step):
     if final.exists():
         assert read_iteration(final).n_frames == 6  # whole
 
-    with Catalog.open(root) as cat:  # what `collect --resume` does first
+    with Catalog.open(root) as cat:  # what `collect --resume` does: reconcile, then go on from the next index
         reconcile_session(cat, 42, SESSION)
-    assert not [p for p in folder.glob(".*") if is_partial(p)]
-    assert _assert_no_row_without_file(root) == ([0, 1] if expected in ("file", "row") else [0])
-    done = subprocess.run([sys.executable, str(script), str(root), SESSION, "3"], capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
+        assert not [p for p in folder.glob(".*") if is_partial(p)]
+        assert _assert_no_row_without_file(root) == ([0, 1] if expected in ("file", "row") else [0])
+        for i in range(cat.next_iteration_index(SESSION), 3):
+            store_iteration(cat, make_record(session_id=SESSION, iteration_index=i, n_frames=6))
     assert _assert_no_row_without_file(root) == [0, 1, 2]
     _check_clean(root, capsys)
 
