@@ -36,6 +36,7 @@ from clothcli.errors import ClothError, RecordingError
 from clothcli.learn.preprocess import depth_input, resize_to
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
+from clothcli.store import durable
 from clothcli.store.recording import open_iteration, stored_contact
 
 CACHE_LAYOUT = 2  # 2: image rows channel-first (3, h, w), the network's layout: no transpose per epoch
@@ -274,9 +275,7 @@ class FrameCache:
                "arrays": self.spec.arrays, "verdict_version": VERDICT_VERSION, "rows": self.rows,
                "row_shape": list(self.spec.row_shape), "dtype": self.spec.dtype.name,
                "entries": {k: e.to_list() for k, e in self.entries.items()}}
-        tmp = self.index_path.with_name(f".{INDEX_FILE}.{os.getpid()}.partial")
-        tmp.write_text(json.dumps(doc))
-        os.replace(tmp, self.index_path)
+        durable.write_text(self.index_path, json.dumps(doc))
 
     def stale(self, root: Path, paths: list[str]) -> list[str]:
         """Paths not cached yet, or whose file changed since (a missing file counts as changed)."""

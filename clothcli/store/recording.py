@@ -1,18 +1,17 @@
 """One HDF5 file per gripping iteration (layout: schemas/recording.md): atomic write, typed read.
 
-A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place,
-so a crash leaves either the complete file or no file under the final name. Finished files are never
-rewritten. GelSight frames are stored one frame per chunk and the background in one chunk, by default
-uncompressed with HDF5's Fletcher-32 checksum (format 2; the codec was chosen by measurement:
-bench/bench_codec.py and schemas/recording.md); `frame_codec="deflate"` compresses them with the
-standard deflate filter instead, by a small thread pool (zlib releases the GIL) and HDF5's direct
-chunk write. Either way any HDF5 reader reads the file without plugins. Format-1 files (deflate frames,
-a background in many small chunks, no per-frame contact measure) are still read.
+A file is written under a temporary name in its final folder, flushed, fsynced and renamed into place
+(store/durable.py), so a crash leaves either the complete file or no file under the final name. Finished
+files are never rewritten. GelSight frames are stored one frame per chunk and the background in one
+chunk, by default uncompressed with HDF5's Fletcher-32 checksum (format 2; the codec was chosen by
+measurement: bench/bench_codec.py and schemas/recording.md); `frame_codec="deflate"` compresses them
+with the standard deflate filter instead, by a small thread pool (zlib releases the GIL) and HDF5's
+direct chunk write. Either way any HDF5 reader reads the file without plugins. Format-1 files (deflate
+frames, a background in many small chunks, no per-frame contact measure) are still read.
 """
 
 from __future__ import annotations
 
-import os
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ import numpy as np
 
 from clothcli import __version__
 from clothcli.errors import RecordingError
-from clothcli.store.durable import fsync_path
+from clothcli.store import durable
 
 FORMAT_NAME = "clothcli-iteration"
 FORMAT_VERSION = 2
@@ -35,7 +34,6 @@ FRAME_CODECS = ("fletcher32", "deflate")
 DEFAULT_FRAME_CODEC = "fletcher32"
 DEFAULT_DEFLATE_LEVEL = 1  # when frame_codec="deflate", and always in format 1
 _H5_DEFLATE = 1  # HDF5 filter id of deflate (gzip)
-_TMP_SUFFIX = ".partial"
 
 
 @dataclass
@@ -122,27 +120,34 @@ def write_iteration(
     frame_codec: str = DEFAULT_FRAME_CODEC,
     format_version: int = FORMAT_VERSION,
 ) -> Path:
-    """Write `rec` to `path` atomically. Refuses to overwrite a finished file.
+    """Write `rec` to `path` atomically (store/durable.py). Refuses to overwrite a finished file.
 
-    `format_version=1` writes the previous layout (for compatibility tests and benchmarks only)."""
+    Writes outside the catalog (a recording exported, a benchmark); an iteration of a session enters the
+    store with `Catalog.commit_iteration`, which writes through `write_iteration_file`.
+    `format_version=1` writes the previous layout (for compatibility tests and benchmarks only).
+    """
     _validate(rec)
-    layout = _Layout(frame_codec, deflate_level, format_version)
+    _Layout(frame_codec, deflate_level, format_version)  # an unknown codec or version: refused up front
     final = Path(path)
     if final.exists():
         raise RecordingError(f"{final} exists; finished iteration files are never rewritten")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.{os.getpid()}{_TMP_SUFFIX}")
     try:
-        with h5py.File(tmp, "w", libver=("v110", "latest")) as h5:
-            _write_into(h5, rec, layout, workers)
-            h5.flush()
-        fsync_path(tmp)
-        os.rename(tmp, final)
-        fsync_path(final.parent)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return final
+        return durable.atomic_write(
+            final, lambda tmp: write_iteration_file(tmp, rec, deflate_level, workers, frame_codec, format_version),
+            replace=False)
+    except FileExistsError:
+        raise RecordingError(f"{final} exists; finished iteration files are never rewritten") from None
+
+
+def write_iteration_file(path: str | Path, rec: IterationRecord, deflate_level: int = DEFAULT_DEFLATE_LEVEL,
+                         workers: int = 2, frame_codec: str = DEFAULT_FRAME_CODEC,
+                         format_version: int = FORMAT_VERSION) -> None:
+    """The HDF5 content of `rec`, written to `path` as it is (the temporary name of a durable write)."""
+    _validate(rec)
+    layout = _Layout(frame_codec, deflate_level, format_version)
+    with h5py.File(path, "w", libver=("v110", "latest")) as h5:
+        _write_into(h5, rec, layout, workers)
+        h5.flush()
 
 
 @dataclass(frozen=True)
@@ -423,4 +428,5 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
 
 
 def is_partial(path: Path) -> bool:
-    return path.name.endswith(_TMP_SUFFIX)
+    """A temporary file of a write in progress or interrupted (store/durable.py names them)."""
+    return durable.is_temp(path)
