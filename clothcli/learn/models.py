@@ -35,6 +35,7 @@ class ArchSpec:
     lstm_hidden: int  # hidden state of the video network's LSTM
     input_hw: tuple[int, int]  # (height, width) the input is resized to
     batch_norm: bool
+    stem_stride: int = 1  # stride of the first conv (2: it reads the input's full resolution at a quarter of the cost)
 
 
 _VGG16 = (64, 64, "M", 128, 128, "M", 256, 256, 256, "M", 512, 512, 512, "M", 512, 512, 512, "M")
@@ -42,6 +43,7 @@ _VGG19 = (64, 64, "M", 128, 128, "M", 256, 256, 256, 256, "M", 512, 512, 512, 51
 
 ARCHS: dict[str, ArchSpec] = {
     "compact": ArchSpec("compact", (16, "M", 32, "M", 64, "M", 96, "M"), (2, 2), 256, 256, (64, 80), True),
+    "compact2": ArchSpec("compact2", (16, "M", 32, "M", 64, "M", 96, "M"), (2, 2), 256, 256, (120, 160), True, 2),
     "vgg16": ArchSpec("vgg16", _VGG16, (7, 7), 4096, 2048, (224, 224), False),
     "vgg19": ArchSpec("vgg19", _VGG19, (7, 7), 4096, 2048, (224, 224), False),
 }
@@ -61,7 +63,8 @@ def _features(spec: ArchSpec) -> nn.Sequential:
         if item == "M":
             layers.append(nn.MaxPool2d(kernel_size=2, stride=2))
             continue
-        layers.append(nn.Conv2d(in_ch, int(item), kernel_size=3, padding=1))
+        stride = spec.stem_stride if in_ch == 3 and not layers else 1
+        layers.append(nn.Conv2d(in_ch, int(item), kernel_size=3, padding=1, stride=stride))
         if spec.batch_norm:
             layers.append(nn.BatchNorm2d(int(item)))
         layers.append(nn.ReLU(inplace=True))

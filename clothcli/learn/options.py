@@ -1,7 +1,7 @@
 """Names the CLI offers before anything heavy is imported (torch loads only when a command runs)."""
 
 NETWORKS = ("tactile", "video", "depth")
-ARCH_NAMES = ("compact", "vgg16", "vgg19")
+ARCH_NAMES = ("compact", "compact2", "vgg16", "vgg19")
 PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")

@@ -1,0 +1,105 @@
+"""The simulated reviewer: the paper's person who marked poor-contact iterations invalid (Sec. IV-C).
+
+Without it, tactile networks trained on poor grips too (they pass the automatic contact verdict) and the
+depth network learned them as successes, unlike the paper's protocol. Its verdicts carry their own source
+and author, never override anyone's review, and err at the stated rates.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from clothcli.cli.app import run
+from clothcli.learn.datasets import collect_samples
+from clothcli.schema import load_schema
+from clothcli.sim import reviewer
+from clothcli.store.catalog import Catalog
+from clothcli.store.recording import read_iteration
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_judge_is_a_person_with_a_miss_and_a_false_alarm_rate():
+    assert reviewer.judge(False, "", 0.99)[0] == "invalid"
+    assert reviewer.judge(True, "good", 0.5)[0] == "valid"
+    assert reviewer.judge(True, "good", reviewer.FALSE_ALARM_RATE / 2)[0] == "invalid"
+    assert reviewer.judge(True, "partial+smudge", 0.5) == ("invalid", "poor contact: partial, smudge")
+    assert reviewer.judge(True, "creep", reviewer.MISS_RATE / 2)[0] == "valid"
+    with pytest.raises(Exception, match="simulated recordings only"):
+        reviewer.judge(True, None, 0.5)
+    # over many recordings the draws give the stated rates
+    draws = [reviewer._draw(0, f"recordings/g{i}.h5") for i in range(4000)]
+    missed = sum(reviewer.judge(True, "seam", u)[0] == "valid" for u in draws) / len(draws)
+    flagged = sum(reviewer.judge(True, "good", u)[0] == "invalid" for u in draws) / len(draws)
+    assert abs(missed - reviewer.MISS_RATE) < 0.02 and abs(flagged - reviewer.FALSE_ALARM_RATE) < 0.015
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("simreview")
+    rig = yaml.safe_load((ROOT / "hardware" / "sim.yaml").read_text())
+    rig["sim"]["gel_smudge_probability"] = 0.5  # so that a short run surely holds poor grips as well as good ones
+    (base / "rig.yaml").write_text(yaml.safe_dump(rig))
+    data = base / "data"
+    assert run(["--data", str(data), "sim", "dataset", "--garments", "2", "--iterations", "10", "--tactile-size",
+                "80x60", "--seed", "4", "--jobs", "1", "--rig", str(base / "rig.yaml")]) == 0
+    return data
+
+
+def _truth(data: Path, row) -> str:
+    return read_iteration(data / row.path, frames=False).attrs.get("sim_grip_quality", "")
+
+
+def test_sim_review_marks_poor_grips_invalid_under_its_own_name_and_training_follows(store, tmp_path):
+    data = tmp_path / "copy"
+    data.mkdir()
+    (data / "recordings").symlink_to(store / "recordings")
+    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    with Catalog.open(data) as catalog:
+        rows = catalog.iterations()
+        person = next(r for r in rows if r.contact)
+        catalog.add_review(person.id, "valid", source="person", author="ada")
+    # no errors: every poor grip invalid, every good one valid, the person's verdict kept
+    assert run(["--data", str(data), "sim", "review", "--miss-rate", "0", "--false-alarm-rate", "0"]) == 0
+    schema = load_schema()
+    with Catalog.open(data) as catalog:
+        rows = catalog.iterations()
+        for row in rows:
+            history = catalog.review_history(row.id)
+            assert len(history) == 1
+            if row.id == person.id:
+                assert (history[0]["source"], history[0]["author"]) == ("person", "ada")
+                continue
+            assert (history[0]["source"], history[0]["author"]) == (reviewer.SOURCE_SIM, reviewer.AUTHOR)
+            good = row.contact and _truth(data, row) == "good"
+            assert row.effective_valid == good, (row.path, row.contact, _truth(data, row))
+        poor = [r for r in rows if r.contact and r.id != person.id and _truth(data, r) != "good"]
+        assert poor, "the fixture should hold a poor grip"
+        trained_on = {s.path for s in collect_samples(catalog, schema, "tactile")}
+        assert not trained_on & {r.path for r in poor}
+        depth_targets = {s.path: s.targets[0] for s in collect_samples(catalog, schema, "depth")}
+        assert all(depth_targets[r.path] == 0 for r in poor)  # the paper: poor contact is a failed grip
+    # a second run finds nothing left to review
+    assert run(["--data", str(data), "sim", "review"]) == 0
+    with Catalog.open(data) as catalog:
+        assert all(len(catalog.review_history(r.id)) == 1 for r in catalog.iterations())
+
+
+@pytest.mark.parametrize("args", [["--miss-rate", "1.5"], ["--false-alarm-rate", "-0.1"], ["--seed", "-1"]])
+def test_sim_review_refuses_bad_rates_in_one_line(store, args, capsys):
+    assert run(["--data", str(store), "sim", "review", *args]) != 0
+    err = capsys.readouterr().err.strip()
+    assert err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
+def test_sim_review_dry_run_records_nothing(store):
+    assert run(["--data", str(store), "sim", "review", "--dry-run"]) == 0
+    with Catalog.open(store) as catalog:
+        assert all(r.review_verdict is None for r in catalog.iterations())
+
+
+def test_sim_review_refuses_an_empty_store(tmp_path, capsys):
+    assert run(["--data", str(tmp_path / "none"), "sim", "review"]) != 0
