@@ -26,7 +26,7 @@ step label 42 thickness=2 textile=denim season=winter
 step label 42 thick=thin                      # relabel: the history keeps both
 step label --history 42
 if "$clothcli" label 42 thickness=9; then echo "expected a refusal" >&2; exit 1; fi
-step label --import "$here/labels.csv" --kind person
+step label --import "$here/labels.csv" --kind person --new   # garments 101-105 are new: --new creates them
 step label --show
 step label --export "$CLOTHCLI_DATA/labels.csv"
 

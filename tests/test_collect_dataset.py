@@ -38,8 +38,9 @@ def test_dataset_on_two_processes_then_rerun_completes_what_is_missing(tmp_path,
 
 
 def test_dataset_bad_input_is_one_line(tmp_path, capsys):
-    for argv, message in ((["--preset", "huge"], "unknown preset"), (["--jobs", "0"], "--jobs"),
-                          (["--tactile-size", "big"], "--tactile-size"), (["--garments", "0"], "at least 1")):
+    for argv, message in ((["--preset", "huge"], "unknown preset"), (["--preset", "small", "--jobs", "0"], "--jobs"),
+                          (["--preset", "small", "--tactile-size", "big"], "--tactile-size"),
+                          (["--preset", "small", "--garments", "0"], "at least 1")):
         assert run(["--data", str(tmp_path), "sim", "dataset", *argv]) != 0
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1

@@ -39,7 +39,7 @@ def test_out_of_range_value_is_one_line_naming_the_property_and_its_classes(tmp_
 
 
 def test_label_then_show(tmp_path, capsys):
-    assert _run(tmp_path, "label", "42", "thickness=2", "textile=denim") == 0
+    assert _run(tmp_path, "label", "42", "thickness=2", "textile=denim", "--new") == 0
     capsys.readouterr()
     assert _run(tmp_path, "label", "--show", "42") == 0
     out = capsys.readouterr().out
@@ -51,7 +51,7 @@ def test_label_then_show(tmp_path, capsys):
     (["label", "abc", "thickness=1"], ["garment id", "abc", "not an integer"]),
     (["label", "4.2", "thickness=1"], ["not an integer"]),
     (["label", "--", "-3", "thickness=1"], ["negative"]),
-    (["label", "-3", "thickness=1"], ["No such option: -3"]),
+    (["label", "-3", "thickness=1"], ["garment id -3 is negative"]),
     (["label", "--show", "x1"], ["not an integer"]),
     (["label", "42", "colour=red"], ["colour", "thickness", "washing_method"]),
     (["label", "42", "thickness"], ["PROPERTY=VALUE"]),
@@ -74,7 +74,7 @@ def test_bad_input_is_one_line_and_stores_nothing(tmp_path, capsys, argv, words)
 
 def test_relabelling_keeps_history(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "160")
-    assert _run(tmp_path, "label", "42", "thickness=2", "--author", "ann") == 0
+    assert _run(tmp_path, "label", "42", "thickness=2", "--author", "ann", "--new") == 0
     assert _run(tmp_path, "label", "42", "thick=very thin", "--author", "bob") == 0
     assert _labels(tmp_path, 42) == {"thickness": 0}
     capsys.readouterr()
@@ -85,16 +85,16 @@ def test_relabelling_keeps_history(tmp_path, capsys, monkeypatch):
 
 def test_show_all_garments_names_each_labels_kind(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")
-    assert _run(tmp_path, "label", "1", "season=winter") == 0
-    assert _run(tmp_path, "label", "2", "woolen=1", "--kind", "sim_truth") == 0
+    assert _run(tmp_path, "label", "1", "season=winter", "--new") == 0
+    assert _run(tmp_path, "label", "2", "woolen=1", "--kind", "imported", "--new") == 0
     capsys.readouterr()
     assert _run(tmp_path, "label", "--show") == 0
     out = capsys.readouterr().out
-    assert "season=winter/p" in out and "woolen=woolen/s" in out and "1/11" in out
+    assert "season=winter/p" in out and "woolen=woolen/i" in out and "1/11" in out
 
 
 def test_interactive_asks_every_property_and_enter_keeps(tmp_path, capsys, monkeypatch):
-    assert _run(tmp_path, "label", "42", "thickness=1", "season=summer") == 0
+    assert _run(tmp_path, "label", "42", "thickness=1", "season=summer", "--new") == 0
     # thickness: Enter keeps thin; smoothness: a bad answer then 'satin'-class by index; fuzziness by name;
     # the rest Enter, except textile (key) and season (index)
     answers = ["", "9", "0", "a lot fuzzy", "", "", "", "", "", "3", "denim", ""]
@@ -110,21 +110,21 @@ def test_interactive_asks_every_property_and_enter_keeps(tmp_path, capsys, monke
 
 def test_interactive_without_input_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("sys.stdin", io.StringIO(""))
-    assert _run(tmp_path, "label", "42") != 0
+    assert _run(tmp_path, "label", "42", "--new") != 0
     assert "PROPERTY=VALUE" in capsys.readouterr().err
     assert _labels(tmp_path, 42) == {}
 
 
 def test_export_import_round_trip(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    assert _run(a, "label", "3", "thickness=thin", "wash=hand_wash") == 0
-    assert _run(a, "label", "5", "season=2") == 0
+    assert _run(a, "label", "3", "thickness=thin", "wash=hand_wash", "--new") == 0
+    assert _run(a, "label", "5", "season=2", "--new") == 0
     csv = tmp_path / "labels.csv"
     assert _run(a, "label", "--export", str(csv)) == 0
     lines = csv.read_text().splitlines()
     assert lines[0].split(",") == ["garment_id", *load_schema().keys()]
     assert lines[1] == "3,thin,,,,,,,,,,hand_wash"
-    assert _run(b, "label", "--import", str(csv)) == 0
+    assert _run(b, "label", "--import", str(csv), "--new") == 0
     assert _labels(b, 3) == _labels(a, 3) and _labels(b, 5) == {"season": 2}
     with Catalog.open(b) as cat:
         assert cat.label_kinds(3) == {"imported"}
@@ -152,7 +152,7 @@ def test_bad_csv_names_file_line_and_column_and_writes_nothing(tmp_path, capsys,
 
 
 def test_show_of_an_unknown_garment_is_one_line(tmp_path, capsys):
-    assert _run(tmp_path, "label", "1", "season=winter") == 0
+    assert _run(tmp_path, "label", "1", "season=winter", "--new") == 0
     for flag in ("--show", "--history"):
         assert _run(tmp_path, "label", flag, "99") == 1
         assert "no garment 99" in _one_line_error(capsys)
@@ -164,7 +164,7 @@ def test_import_missing_file_is_one_line(tmp_path, capsys):
 
 
 def test_example_labels_csv_imports(tmp_path):
-    assert _run(tmp_path, "label", "--import", str(EXAMPLE_CSV), "--kind", "person") == 0
+    assert _run(tmp_path, "label", "--import", str(EXAMPLE_CSV), "--kind", "person", "--new") == 0
     with Catalog.open(tmp_path) as cat:
         garments = [g["garment_id"] for g in cat.garments()]
         assert len(garments) >= 3

@@ -167,10 +167,10 @@ def test_data_info_counts_match_the_verdicts(tmp_path: Path, capsys: pytest.Capt
     capsys.readouterr()
     assert run(["--data", str(tmp_path), "data", "info"]) == 0
     row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.split()[:1] == ["42"])
-    # garment source sessions iterations valid invalid unreviewed usable ...
-    assert row[2:8] == ["1", "6", "1", "2", "3", "2"]  # usable: ids[2] by verdict, ids[4] by contact
+    # garment source sessions (by kind) iterations valid invalid unreviewed usable ...
+    assert row[2:9] == ["1", "(c1)", "6", "1", "2", "3", "2"]  # usable: ids[2] by verdict, ids[4] by contact
     assert _review(tmp_path, "--accept-auto") == 0
     capsys.readouterr()
     assert run(["--data", str(tmp_path), "data", "info"]) == 0
     row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.split()[:1] == ["42"])
-    assert row[2:8] == ["1", "6", "2", "4", "0", "2"]
+    assert row[2:9] == ["1", "(c1)", "6", "2", "4", "0", "2"]

@@ -9,11 +9,13 @@ import typer
 from rich.markup import escape
 
 from clothcli import __version__
+from clothcli.children import stop_signals_as_interrupt
 from clothcli.cli import collect, data, explore, label, learn, review, rig, sim
-from clothcli.cli.common import AppState, err_console
+from clothcli.cli.common import AppState, Group, err_console
 from clothcli.errors import ClothError
 
 app = typer.Typer(
+    cls=Group,
     name="clothcli",
     help="Learn what clothes are made of by touch: collect GelSight gripping iterations, review, label, "
     "train and explore (Yuan et al., ICRA 2018).",
@@ -39,7 +41,8 @@ def main_callback(
     ),
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
 ) -> None:
-    ctx.obj = AppState(data_root=data_dir)
+    source = getattr(ctx.get_parameter_source("data_dir"), "name", "")  # click's ParameterSource
+    ctx.obj = AppState(data_root=data_dir, data_explicit=source in ("COMMANDLINE", "ENVIRONMENT"))
 
 
 for module in (collect, review, label, learn, explore, data, sim, rig):
@@ -47,7 +50,17 @@ for module in (collect, review, label, learn, explore, data, sim, rig):
 
 
 def run(argv: list[str] | None = None) -> int:
-    """Run the CLI and return its exit code; ClothError becomes one line on stderr."""
+    """Run the CLI and return its exit code; ClothError becomes one line on stderr. SIGTERM and SIGHUP stop
+    a command the way Ctrl-C does (exit 128 + the signal's number)."""
+    received: list[int] = []
+    with stop_signals_as_interrupt(received):
+        code = _run(argv)
+    if received and code == 130:
+        return 128 + int(received[0])
+    return code
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         # standalone_mode=False: click hands back a `typer.Exit(code)` as the return value instead of raising
         result = app(args=argv, prog_name="clothcli", standalone_mode=False)
@@ -69,10 +82,20 @@ def run(argv: list[str] | None = None) -> int:
         if type(exc).__name__ == "NoArgsIsHelpError" or ctx is None:
             exc.show()
         else:
-            err_console.print(f"[bold red]error:[/] {escape(exc.format_message())} (see {ctx.command_path} --help)",
-                              highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(usage_message(exc, ctx))} (see {ctx.command_path} "
+                              "--help)", highlight=False, soft_wrap=True)
         return exc.exit_code
     return result if isinstance(result, int) else 0
+
+
+def usage_message(exc: Exception, ctx) -> str:
+    """Click's message, except where a negative number was taken for an option (`label -5`)."""
+    option = getattr(exc, "option_name", None) or ""
+    if type(exc).__name__ == "NoSuchOption" and option[1:].replace(".", "", 1).isdigit():
+        if ctx.info_name == "label":
+            return f"garment id {option} is negative; garment ids are 0 or more"
+        return f"{option}: a negative number where an option or a non-negative value was expected"
+    return exc.format_message()
 
 
 def _click_exception() -> type:

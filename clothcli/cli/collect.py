@@ -12,7 +12,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root, err_console, open_catalog, parse_garment_id
+from clothcli.cli.common import Command, check_seed, console, err_console, open_catalog, parse_garment_id
 from clothcli.collect.session import (
     DEFAULT_ITERATIONS,
     SessionResult,
@@ -95,7 +95,7 @@ def summary_table(result: SessionResult, wall_s: float) -> Table:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("collect")
+    @app.command("collect", cls=Command)
     def collect_cmd(
         ctx: typer.Context,
         garment: str = typer.Option(..., "--garment", help="Garment id (an integer)."),
@@ -108,6 +108,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run an autonomous collection session on one garment: every gripping iteration to HDF5."""
         garment_id = parse_garment_id(garment)
+        check_seed(seed)
         catalog = open_catalog(ctx)
         try:
             if resume:
@@ -132,90 +133,3 @@ def register(app: typer.Typer) -> None:
             catalog.close()
         if result.status == "aborted":
             raise DeviceError(f"session aborted: {result.message}; resume with: {result.resume_command}")
-
-
-def _parse_size(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    parts = text.lower().split("x")
-    if len(parts) != 2 or not all(p.strip().isdigit() and int(p) > 0 for p in parts):
-        raise ClothError(f"--tactile-size must look like 320x240 (width x height in pixels), got {text!r}")
-    return int(parts[0]), int(parts[1])
-
-
-def dataset_table(outcomes: list[Any], wall_s: float) -> Table:
-    table = Table(title="simulated dataset")
-    for name in ("garments", "iterations", "contact", "contact rate", "faults", "frames", "unfinished", "time"):
-        table.add_column(name, justify="right")
-    done = sum(o.done for o in outcomes)
-    contact = sum(o.contact for o in outcomes)
-    unfinished = sum(o.status not in ("finished", "skipped") for o in outcomes)
-    table.add_row(str(len(outcomes)), str(done), str(contact), f"{contact / done:.1%}" if done else "-",
-                  str(sum(o.faults for o in outcomes)), str(sum(o.frames for o in outcomes)), str(unfinished),
-                  f"{wall_s:.0f} s")
-    return table
-
-
-def dataset_command(
-    ctx: typer.Context,
-    preset: str = typer.Option("full", "--preset", help="full: the paper's 153 garments, 6616 iterations; small."),
-    garments: int = typer.Option(None, "--garments", help="Number of garments (ids 1..N) (default: the preset's)."),
-    iterations: int = typer.Option(None, "--iterations", help="Iterations per garment (default: the preset's)."),
-    seed: int = typer.Option(0, "--seed", help="Dataset seed: the garment generator's seed and every session's."),
-    jobs: int = typer.Option(None, "--jobs", "-j", help="Worker processes (default: all cores)."),
-    tactile_size: str = typer.Option(None, "--tactile-size", help="GelSight resolution WxH, e.g. 320x240."),
-    rig: Path = typer.Option(None, "--rig", help="A simulated rig file (default: hardware/sim.yaml)."),
-) -> None:
-    """Collect a whole simulated dataset over many garments, on all cores; re-run to complete it."""
-    import os
-
-    from clothcli.collect.dataset import PRESETS, dataset_jobs, run_dataset
-    from clothcli.rig.config import load_rig
-
-    if preset not in PRESETS:
-        raise ClothError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-    chosen = PRESETS[preset]
-    if (garments is not None and garments <= 0) or (iterations is not None and iterations <= 0):
-        raise ClothError("--garments and --iterations must be at least 1")
-    if jobs is not None and jobs <= 0:
-        raise ClothError(f"--jobs must be at least 1, got {jobs}")
-    if not load_rig(rig).is_simulated:
-        raise ClothError(f"sim dataset needs a simulated rig; {rig} has real devices")
-    size = _parse_size(tactile_size) or chosen.tactile_size
-    total = chosen.total_iterations if garments is None and iterations is None else None
-    job_list = dataset_jobs(data_root(ctx), garments or chosen.garments, iterations or chosen.iterations, total,
-                            seed, str(Path(rig).resolve()) if rig else None, size)
-    open_catalog(ctx).close()  # create the catalog once, before the workers race to
-    planned = sum(j.iterations for j in job_list)
-    started = time.monotonic()
-    progress = Progress(TextColumn("[bold]dataset"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f}"),
-                        TextColumn("contact {task.fields[rate]}"), TextColumn("garments {task.fields[garments]}"),
-                        TimeElapsedColumn(), TimeRemainingColumn(), console=console)
-    tally = {"done": 0, "contact": 0, "garments": 0}
-    with progress:
-        task = progress.add_task("dataset", total=planned, rate="-", garments=f"0/{len(job_list)}")
-
-        def count(iterations: int, contacts: int) -> None:
-            tally["done"] += iterations
-            tally["contact"] += contacts
-            progress.update(task, advance=iterations, rate=f"{tally['contact'] / max(tally['done'], 1):.1%}")
-
-        def on_iteration(gid: int, iterations: int, contacts: int) -> None:
-            count(iterations, contacts)
-
-        def on_garment(outcome: Any) -> None:
-            tally["garments"] += 1
-            if outcome.status == "skipped":  # complete before this run: its iterations count as done
-                count(outcome.done, outcome.contact)
-            progress.update(task, garments=f"{tally['garments']}/{len(job_list)}")
-
-        try:
-            outcomes = run_dataset(job_list, jobs or os.cpu_count() or 1, on_iteration, on_garment)
-        except KeyboardInterrupt:
-            raise InterruptedSession("dataset interrupted; every finished iteration is stored: run the same "
-                                     "command again to complete it") from None
-    console.print(dataset_table(outcomes, time.monotonic() - started))
-    failed = [o for o in outcomes if o.status == "aborted"]
-    if failed:
-        raise DeviceError(f"{len(failed)} garment session(s) aborted on device faults (e.g. garment "
-                          f"{failed[0].garment_id}: {failed[0].message}); run the command again to retry them")

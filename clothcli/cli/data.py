@@ -12,13 +12,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from clothcli.cli import data_import
-from clothcli.cli.common import console, open_catalog
+from clothcli.cli.common import Command, Group, console, open_catalog, parse_garment_id
+from clothcli.errors import CatalogError, ClothError
 from clothcli.schema import load_schema
+from clothcli.store.catalog import SESSION_KINDS
 from clothcli.store.check import ERROR, WARNING, check_dataset, fix_dataset
 from clothcli.store.info import GarmentSummary, dataset_summary
 from clothcli.store.reindex import reindex, scan_recordings
 
-data_app = typer.Typer(help="Inspect, check, reindex and import the dataset.", no_args_is_help=True)
+data_app = typer.Typer(cls=Group, help="Inspect, check, reindex and import the dataset.", no_args_is_help=True)
 
 _LEVEL_STYLE = {ERROR: "bold red", WARNING: "yellow", "info": "dim"}
 
@@ -31,28 +33,95 @@ def _progress(what: str, total: int) -> Iterator[Callable[[], None]]:
         yield lambda: bar.advance(task)
 
 
-@data_app.command("info")
+KIND_LETTER = {"collect": "c", "import": "i", "explore": "e"}  # as in session ids: g0042-c-..., g0012-i-icra18
+
+
+@data_app.command("info", cls=Command)
 def info_cmd(ctx: typer.Context) -> None:
-    """Per-garment counts: sessions, iterations, valid / invalid / unreviewed, labelled or not."""
+    """Per-garment counts: sessions by kind, iterations, valid / invalid / unreviewed, labelled or not."""
     schema = load_schema()
-    with open_catalog(ctx, create=False) as catalog:
+    with open_catalog(ctx, create=False, readonly=None) as catalog:
         summary = dataset_summary(catalog, schema)
     table = Table(title=f"dataset {catalog.root}  (labels under schema {schema.content_hash})", title_justify="left",
                   show_footer=True, box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
-    columns = ("garment", "source", "sess", "iters", "valid", "invalid", "unrev", "usable", "labels")
+    columns = ("garment", "source", "sess", "iters", "valid", "invalid", "unrev", "usable", "explore", "labels")
     tot = summary.total()
-    footers = ("total", str(len(summary.garments)), str(tot.sessions), str(tot.iterations), str(tot.valid),
-               str(tot.invalid), str(tot.unreviewed), str(tot.usable), f"{tot.labelled} complete")
+    kinds: dict[str, int] = {}
+    for g in summary.garments:
+        for kind, n in g.session_kinds.items():
+            kinds[kind] = kinds.get(kind, 0) + n
+    footers = ("total", str(len(summary.garments)), _kinds_cell(tot.sessions, kinds), str(tot.iterations),
+               str(tot.valid), str(tot.invalid), str(tot.unreviewed), str(tot.usable), str(tot.explore_trials),
+               f"{tot.labelled} complete")
     for col, foot in zip(columns, footers, strict=True):
-        table.add_column(col, footer=foot, justify="left" if col in ("source", "labels") else "right",
+        table.add_column(col, footer=foot, justify="left" if col in ("source", "sess", "labels") else "right",
                          no_wrap=col != "labels", overflow="fold")
     for g in summary.garments:
-        table.add_row(str(g.garment_id), g.source, str(g.sessions), str(g.iterations), str(g.valid),
-                      str(g.invalid), str(g.unreviewed), str(g.usable), _labels_cell(g))
+        table.add_row(str(g.garment_id), g.source, _kinds_cell(g.sessions, g.session_kinds), str(g.iterations),
+                      str(g.valid), str(g.invalid), str(g.unreviewed), str(g.usable), str(g.explore_trials),
+                      _labels_cell(g))
     console.print(table)
-    console.print("[dim]valid / invalid: the latest review verdict (a person's, or an automatic verdict accepted "
-                  "with review --accept-auto); unrev: not reviewed; usable: the review verdict, else the automatic "
-                  "contact verdict; sess: sessions; iters: iterations[/]")
+    console.print("[dim]sess: sessions by kind (c collect, i import, e explore); iters: iterations; valid / invalid: "
+                  "the latest review verdict (a person's, or an automatic verdict accepted with review "
+                  "--accept-auto); unrev: not reviewed; usable: collect/import iterations valid by the review "
+                  "verdict, else the automatic contact verdict (what train uses); explore: the robot's explore "
+                  "trials (used only with --include explore). `clothcli data sessions` lists the sessions.[/]")
+
+
+def _kinds_cell(n: int, kinds: dict[str, int]) -> str:
+    parts = " ".join(f"{KIND_LETTER.get(k, k)}{v}" for k, v in sorted(kinds.items(), key=lambda kv: kv[0]))
+    return f"{n} ({parts})" if parts else str(n)
+
+
+@data_app.command("sessions", cls=Command)
+def sessions_cmd(
+    ctx: typer.Context,
+    garment: str = typer.Option(None, "--garment", help="Only this garment's sessions."),
+    kind: str = typer.Option(None, "--kind", help=f"Only sessions of this kind: {' | '.join(SESSION_KINDS)}."),
+) -> None:
+    """List the sessions (oldest first) with their kind, status and counts; ids for `review --session`,
+    `collect --resume` and `data iterations`."""
+    garment_id = parse_garment_id(garment) if garment is not None else None
+    if kind is not None and kind not in SESSION_KINDS:
+        raise ClothError(f"--kind {kind!r}: choose one of {', '.join(SESSION_KINDS)}")
+    with open_catalog(ctx, create=False, readonly=None) as catalog:
+        rows = catalog.session_summaries(garment_id, kind)
+    table = Table(title=f"sessions in {catalog.root}", title_justify="left", box=box.SIMPLE_HEAD)
+    for col in ("session", "garment", "kind", "status", "iters", "contact", "valid", "invalid", "unrev", "faults",
+                "started"):
+        table.add_column(col, justify="left" if col in ("session", "kind", "status", "started") else "right",
+                         no_wrap=True)
+    for r in rows:
+        iters = f"{r['iterations']}/{r['planned_iterations']}" if r["planned_iterations"] else str(r["iterations"])
+        table.add_row(r["session_id"], str(r["garment_id"]), r["kind"], r["status"], iters, str(r["contact"]),
+                      str(r["valid"]), str(r["invalid"]), str(r["unreviewed"]), str(r["faults"]),
+                      (r["started_at"] or "")[:19].replace("T", " "))
+    console.print(table)
+    console.print(f"{len(rows)} session(s); `clothcli data iterations SESSION` lists one session's iterations",
+                  highlight=False)
+
+
+@data_app.command("iterations", cls=Command)
+def iterations_cmd(
+    ctx: typer.Context,
+    session: str = typer.Argument(..., metavar="SESSION", help="A session id (see `clothcli data sessions`)."),
+) -> None:
+    """List one session's iterations: the ids that `show`, `review --set` and `infer` take."""
+    with open_catalog(ctx, create=False, readonly=None) as catalog:
+        if catalog.session(session) is None:
+            raise CatalogError(f"no session {session!r} in the catalog at {catalog.root} "
+                               "(`clothcli data sessions` lists them)")
+        rows = catalog.iterations(session_id=session)
+    table = Table(title=f"session {session}", title_justify="left", box=box.SIMPLE_HEAD)
+    for col in ("id", "ref", "outcome", "contact", "score", "frames", "review", "usable", "file"):
+        table.add_column(col, justify="right" if col in ("id", "score", "frames") else "left", no_wrap=col != "file",
+                         overflow="fold")
+    for r in rows:
+        table.add_row(str(r.id), r.ref, r.outcome, "yes" if r.contact else "no", f"{r.contact_score:.3f}",
+                      str(r.n_frames), r.review_state if r.review_source != "auto" else f"{r.review_state} (auto)",
+                      "yes" if r.effective_valid else "no", escape(r.path))
+    console.print(table)
+    console.print(f"{len(rows)} iteration(s); e.g. `clothcli show {rows[0].id if rows else 'ID'}`", highlight=False)
 
 
 def _labels_cell(g: GarmentSummary) -> str:
@@ -64,7 +133,7 @@ def _labels_cell(g: GarmentSummary) -> str:
     return f"[{style}]{g.labelled}/{n}[/] ({kinds})"
 
 
-@data_app.command("check")
+@data_app.command("check", cls=Command)
 def check_cmd(
     ctx: typer.Context,
     fix: bool = typer.Option(False, "--fix", help="Remove stray temporary files of dead writers and index "
@@ -76,7 +145,7 @@ def check_cmd(
     Stray `.partial` temporary files of interrupted writes are warnings (exit 0); --fix removes them.
     """
     schema = load_schema()
-    with open_catalog(ctx, create=False) as catalog:
+    with open_catalog(ctx, create=False, readonly=None if not fix else False) as catalog:
         finished, _ = scan_recordings(catalog.root)
         with _progress("checking", len(finished) + len(catalog.iterations())) as advance:
             report = check_dataset(catalog, schema, every_frame=deep, advance=advance)
@@ -99,7 +168,7 @@ def check_cmd(
         raise typer.Exit(1)
 
 
-@data_app.command("reindex")
+@data_app.command("reindex", cls=Command)
 def reindex_cmd(ctx: typer.Context) -> None:
     """Rebuild the iteration index (and the garment and session rows it needs) from the files.
 

@@ -8,7 +8,8 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root
+from clothcli.cli.common import Command, console, data_root
+from clothcli.errors import DatasetError
 from clothcli.importers.icra18 import Icra18Importer, ImportReport
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
@@ -35,7 +36,7 @@ def _problems(report: ImportReport) -> Table:
 
 
 def register(data_app: typer.Typer) -> None:
-    @data_app.command("import-icra18")
+    @data_app.command("import-icra18", cls=Command)
     def import_icra18_cmd(
         ctx: typer.Context,
         path: Path = typer.Argument(..., help="Data_ICRA18.tar (uncompressed) or the folder it extracts to."),
@@ -63,3 +64,7 @@ def register(data_app: typer.Typer) -> None:
         console.print(_summary(report, root))
         if report.problems:
             console.print(_problems(report))
+        if report.archive_notes:  # an incomplete download: what preceded the cut is stored, the rest is not
+            raise DatasetError(f"{path}: {report.archive_notes[0]}; {report.not_imported} of "
+                               f"{report.trials_listed} listed trial(s) not imported; download it again and re-run "
+                               "(imported trials are skipped)")

@@ -7,11 +7,12 @@ from pathlib import Path
 from typing import Any
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from clothcli.cli.collect import InterruptedSession, ctrl_c_finishes_iteration
-from clothcli.cli.common import console, open_catalog, parse_garment_id
+from clothcli.cli.common import Command, check_seed, console, err_console, open_catalog, parse_garment_id, state
 from clothcli.errors import ClothError, DeviceError
 
 
@@ -45,10 +46,11 @@ def _progress(quiet: bool) -> Progress:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("explore")
+    @app.command("explore", cls=Command)
     def explore_cmd(
         ctx: typer.Context,
-        garment: str = typer.Option(None, "--garment", help="Garment id to explore (not with --evaluate)."),
+        garment: str = typer.Option(None, "--garment", help="Garment id to explore. [red][required unless "
+                                    "--evaluate][/]"),
         tactile_model: Path = typer.Option(..., "--tactile-model", help="Tactile (or video) model file or folder."),
         depth_model: Path = typer.Option(..., "--depth-model", help="Depth (grip-success) model file or folder."),
         threshold: float = typer.Option(0.75, "--threshold",
@@ -57,7 +59,7 @@ def register(app: typer.Typer) -> None:
         fuse: bool = typer.Option(False, "--fuse", help="Answer with the normalised product of the contact trials' "
                                   "probabilities instead of the last confident trial (beyond the paper)."),
         rig: Path = typer.Option(None, "--rig", help="Rig file (default: hardware/sim.yaml, the simulated rig)."),
-        seed: int = typer.Option(None, "--seed", help="Session seed (default: random; --evaluate: 0)."),
+        seed: int = typer.Option(None, "--seed", help="Session seed, 0 <= s < 2^32 (default: random; --evaluate: 0)."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON instead of tables."),
         evaluate: bool = typer.Option(False, "--evaluate", help="The paper's Table III over --garments."),
         garments: str = typer.Option("test", "--garments",
@@ -72,6 +74,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Explore a garment closed-loop: the depth network picks the grip, the tactile network predicts, and
         the robot re-tries while the washing method's top probability stays below --threshold."""
+        from clothcli.explore.evaluate import resolve_garments
         from clothcli.explore.loop import ExploreSettings, load_models
         from clothcli.schema import load_schema
 
@@ -89,17 +92,32 @@ def register(app: typer.Typer) -> None:
                 raise ClothError("--compare-policies, --json-out and --markdown go with --evaluate")
         if rig is not None and not rig.exists():
             raise ClothError(f"--rig {rig}: no such rig file")
+        check_seed(seed)
+        garment_id = None if evaluate else parse_garment_id(garment)
         schema = load_schema()
         models = load_models(tactile_model, depth_model, schema)
         catalog = open_catalog(ctx)
         try:
+            ids = resolve_garments(catalog, garments, models.tactile.path, schema) if evaluate else [garment_id]
+            _check_models_dataset(catalog, models, ids, state(ctx).data_explicit)
             if evaluate:
-                _evaluate(catalog, models, settings, garments, repeats, 0 if seed is None else seed, compare,
+                _evaluate(catalog, models, settings, ids, repeats, 0 if seed is None else seed, compare,
                           as_json, json_out, markdown, schema)
             else:
-                _explore_one(catalog, models, settings, parse_garment_id(garment), seed, as_json, schema)
+                _explore_one(catalog, models, settings, garment_id, seed, as_json, schema)
         finally:
             catalog.close()
+
+
+def _check_models_dataset(catalog, models, garment_ids: list[int], explicit: bool) -> None:
+    """Both models must come from this store, or the user named it (--data) and the garments are there."""
+    from clothcli.learn.checkpoint import load_checkpoint
+    from clothcli.learn.provenance import check_model_dataset
+
+    for loaded in (models.tactile, models.depth):
+        note = check_model_dataset(load_checkpoint(loaded.path), catalog, explicit, loaded.path, garment_ids)
+        if note:
+            err_console.print(f"[yellow]warning:[/] {escape(note)}", highlight=False, soft_wrap=True)
 
 
 def _explore_one(catalog, models, settings, garment_id: int, seed: int | None, as_json: bool, schema) -> None:
@@ -136,13 +154,12 @@ def _raise_unfinished(status: str, n_trials: int, session_id: str, message: str 
         raise DeviceError(f"exploration aborted: {message}")
 
 
-def _evaluate(catalog, models, settings, garments: str, repeats: int, seed: int, compare: bool, as_json: bool,
+def _evaluate(catalog, models, settings, ids: list[int], repeats: int, seed: int, compare: bool, as_json: bool,
               json_out: Path | None, markdown: Path | None, schema) -> None:
     from clothcli.collect.session import StopRequest
-    from clothcli.explore.evaluate import EvaluationInterrupted, resolve_garments, run_evaluation
+    from clothcli.explore.evaluate import EvaluationInterrupted, run_evaluation
     from clothcli.explore.report import comparison_rows, table_rows, to_json, to_markdown
 
-    ids = resolve_garments(catalog, garments, models.tactile.path, schema)
     stop = StopRequest()
     progress = _progress(as_json)
     task = progress.add_task("explorations", total=len(ids) * repeats, note="")

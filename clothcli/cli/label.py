@@ -2,23 +2,25 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
 from rich.markup import escape
 from rich.table import Table
 
-from clothcli.cli.common import console, open_catalog, parse_garment_id
+from clothcli.cli.common import Command, console, data_root, open_catalog, parse_garment_id
 from clothcli.errors import CatalogError, LabelError
 from clothcli.schema import Property, Schema, load_schema
-from clothcli.store.catalog import LABEL_KINDS, Catalog
+from clothcli.store.catalog import CATALOG_FILENAME, LABEL_KINDS, Catalog
 from clothcli.store.labels_csv import export_labels_csv, parse_labels_csv
 
+PERSON_KINDS = ("person", "imported")  # what `label` writes; sim_truth comes only from the simulated rig
 _KIND_STYLE = {"person": "bold green", "imported": "cyan", "sim_truth": "magenta"}
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("label")
+    @app.command("label", cls=Command)
     def label_cmd(
         ctx: typer.Context,
         garment: str | None = typer.Argument(None, help="Garment id (an integer)."),
@@ -31,8 +33,11 @@ def register(app: typer.Typer) -> None:
                                                 dir_okay=False),
         export_file: Path | None = typer.Option(None, "--export", help="Write labels to a CSV.", dir_okay=False),
         kind: str | None = typer.Option(
-            None, "--kind", help="Label kind: person (default) | imported (default for --import) | sim_truth."),
+            None, "--kind", help="Label kind: person (default) | imported (default for --import). sim_truth is "
+            "the simulator's own."),
         author: str = typer.Option("", "--author", help="Who labels (default: the login name)."),
+        new: bool = typer.Option(False, "--new", help="GARMENT (or the CSV's garments) may be new to the catalog: "
+                                 "create it (otherwise a mistyped id is refused; a terminal asks)."),
     ) -> None:
         """Label a garment's properties, or show, import and export labels.
 
@@ -52,14 +57,20 @@ def register(app: typer.Typer) -> None:
         if assignments and modes:
             raise LabelError(f"{modes[0]} takes no PROPERTY=VALUE assignments")
         if kind is not None and kind not in LABEL_KINDS:
-            raise LabelError(f"label kind {kind!r} is not one of {', '.join(LABEL_KINDS)}")
+            raise LabelError(f"label kind {kind!r} is not one of {', '.join(PERSON_KINDS)}")
+        if kind is not None and kind not in PERSON_KINDS:
+            raise LabelError(f"label kind {kind!r} is the simulator's ground truth, written only by the simulated "
+                             f"rig; a person labels as {' or '.join(PERSON_KINDS)}")
         if import_file is not None:
-            _import(ctx, schema, import_file, kind or "imported", author)
+            _import(ctx, schema, import_file, kind or "imported", author, new)
             return
         if garment_id is None and not (show or export_file):
             raise LabelError("give a garment id: clothcli label GARMENT [PROPERTY=VALUE ...] (or --show, --schema)")
         given = schema.parse_assignments(assignments) if assignments else None  # refused before anything opens
-        with open_catalog(ctx, create=not (show or history or export_file)) as catalog:
+        reading = bool(show or history or export_file)
+        if not reading:
+            confirm_new_garments(ctx, [garment_id], new)  # before anything is created
+        with open_catalog(ctx, create=not reading, readonly=None if reading else False) as catalog:
             if export_file is not None:
                 ids = [garment_id] if garment_id is not None else None
                 n = export_labels_csv(catalog, schema, export_file, ids)
@@ -85,8 +96,34 @@ def _describe(schema: Schema, labels: dict[str, int]) -> str:
     return ", ".join(f"{k}={schema.get(k).classes[i].key}" for k, i in labels.items())
 
 
-def _import(ctx: typer.Context, schema: Schema, path: Path, kind: str, author: str) -> None:
+def confirm_new_garments(ctx: typer.Context, garment_ids: list[int], new: bool) -> None:
+    """A garment the catalog lacks is created only on purpose (a typo would create one): --new, or a yes on a
+    terminal. Asked before the catalog is opened for writing, so a refusal leaves the store untouched."""
+    if new:
+        return
+    root = data_root(ctx)
+    known: list[dict] = []
+    if (root / CATALOG_FILENAME).exists():
+        with open_catalog(ctx, create=False, readonly=None) as catalog:
+            known = catalog.garments()
+    ids = {int(g["garment_id"]) for g in known}
+    unknown = sorted(g for g in garment_ids if g not in ids)
+    if not unknown:
+        return
+    shown = ", ".join(map(str, unknown[:8])) + (" ..." if len(unknown) > 8 else "")
+    what = f"garment {shown} is" if len(unknown) == 1 else f"{len(unknown)} garments ({shown}) are"
+    hint = f" (it holds {len(known)}: ids {min(ids)}..{max(ids)})" if known else ""
+    if sys.stdin.isatty() and console.is_terminal:
+        if typer.confirm(f"{what} not in the catalog at {root}{hint}; create?", default=False):
+            return
+        raise LabelError("nothing labelled")
+    raise LabelError(f"{what} not in the catalog at {root}{hint}; pass --new to create "
+                     f"{'it' if len(unknown) == 1 else 'them'}")
+
+
+def _import(ctx: typer.Context, schema: Schema, path: Path, kind: str, author: str, new: bool) -> None:
     rows = parse_labels_csv(path, schema)  # the whole file, before anything is written
+    confirm_new_garments(ctx, list(rows), new)
     with open_catalog(ctx) as catalog:
         catalog.set_labels_many(rows, schema, kind=kind, author=author)
     n_labels = sum(len(v) for v in rows.values())

@@ -6,17 +6,21 @@ import json
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root
+from clothcli.cli.common import Command, check_seed, console, data_root, err_console, state
 from clothcli.errors import ClothError
-from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, PAPER_ARCH
+from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, INCLUDE_KINDS, PAPER_ARCH
 from clothcli.learn.splits import SPLIT_MODES
 from clothcli.schema import load_schema
 
+INCLUDE_HELP = (f"Also use iterations of these session kinds ({' | '.join(INCLUDE_KINDS)}; repeatable). Default: "
+                "collect and import sessions only, not the robot's own explore trials.")
+
 
 def register(app: typer.Typer) -> None:
-    @app.command("train")
+    @app.command("train", cls=Command)
     def train_cmd(
         ctx: typer.Context,
         network: str = typer.Argument(..., help="tactile (one image) | video (9 frames + LSTM) | depth (grip)"),
@@ -38,15 +42,18 @@ def register(app: typer.Typer) -> None:
                                   "dataset's own train/test garments)"),
         split_file: Path | None = typer.Option(None, "--split-file", dir_okay=False,
                                                help="Fix the split from a split.json (e.g. another model's)."),
+        include: list[str] = typer.Option(None, "--include", metavar="explore",
+                                          help=INCLUDE_HELP),
     ) -> None:
         """Train a network on the store; `torchrun --nproc_per_node N .venv/bin/clothcli train ...` runs DDP."""
         from clothcli.learn.ddp import env_from_torchrun
         from clothcli.learn.train import TrainConfig, train
 
+        check_seed(seed)
         config = TrainConfig(network=network, arch=arch, epochs=epochs, batch=batch, lr=lr, seed=seed,
                              workers=workers, device=device, split=split,
                              split_file=str(split_file) if split_file else None,
-                             pretrained=str(pretrained) if pretrained else None)
+                             pretrained=str(pretrained) if pretrained else None, include=list(include or []))
         root = data_root(ctx)
         out_dir = out or (root / "models" / network)
         result = train(root, out_dir, config, resume=resume, console=console)
@@ -63,7 +70,7 @@ def register(app: typer.Typer) -> None:
         console.print(table)
         console.print(f"model: {result.checkpoint}  (metrics: {result.checkpoint.parent / 'metrics.csv'})")
 
-    @app.command("eval")
+    @app.command("eval", cls=Command)
     def eval_cmd(
         ctx: typer.Context,
         models: list[Path] = typer.Argument(..., help="Model files or training folders (e.g. image and video)."),
@@ -72,16 +79,31 @@ def register(app: typer.Typer) -> None:
         png: Path | None = typer.Option(None, "--png", dir_okay=False, help="Write a bar chart (PNG)."),
         confusion: bool = typer.Option(False, "--confusion", help="Print the confusion matrices (unseen)."),
         workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N | auto"),
+        device: str = typer.Option("auto", "--device", help="cpu | cuda | cuda:N | auto"),
+        include: list[str] = typer.Option(None, "--include", metavar="explore", help=INCLUDE_HELP),
     ) -> None:
-        """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II)."""
+        """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II).
+
+        Measured on the store the model was trained on; another store only with --data and its garments there.
+        """
         from rich.progress import Progress
 
         from clothcli.learn.evaluate import evaluate_model, grip_rows, table_rows, to_json, to_markdown, to_png
 
         schema = load_schema()
+        explicit = state(ctx).data_explicit
+        evals = []
         with Progress(console=console, transient=True) as bar:
-            evals = [evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar) for m in models]
+            for m in models:
+                e = evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar,
+                                   include=tuple(include or ()), explicit_data=explicit)
+                if not e.measured:
+                    raise ClothError(f"{m}: nothing to measure in {data_root(ctx)}: no iteration of its seen or "
+                                     f"unseen garments ({e.counts['train']} train / 0 seen / 0 unseen)")
+                if e.dataset_note:
+                    err_console.print(f"[yellow]warning:[/] {escape(e.dataset_note)}", highlight=False,
+                                      soft_wrap=True)
+                evals.append(e)
         for header, rows in (table_rows(evals), grip_rows(evals)):
             if rows:
                 table = Table(*header, title="Property perception (Table II)" if header[0] == "Property" else
@@ -102,12 +124,13 @@ def register(app: typer.Typer) -> None:
         if png is not None:
             to_png(evals, png)
 
-    @app.command("infer")
+    @app.command("infer", cls=Command)
     def infer_cmd(
         ctx: typer.Context,
         recordings: list[Path] = typer.Argument(..., help="Iteration files (.h5), session folders, GelSight "
                                                 "videos (.mp4/.avi)."),
-        model: Path = typer.Option(..., "--model", help="A model file or a training folder."),
+        model: Path = typer.Option(None, "--model", help="A model file or a training folder (default: the "
+                                   "dataset's tactile model, where DATA/models holds exactly one)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
         background: Path | None = typer.Option(None, "--background", dir_okay=False,
                                                help="The sensor's no-contact image for a video file "
@@ -119,8 +142,8 @@ def register(app: typer.Typer) -> None:
 
         if method not in COMBINE_METHODS:
             raise ClothError(f"--combine {method!r}: choose one of {', '.join(COMBINE_METHODS)}")
-        loaded = load_model(model, load_schema())
         root = data_root(ctx)
+        loaded = load_model(model if model is not None else default_tactile_model(root), load_schema())
         results = [infer_path(loaded, _locate(p, root), background, method) for p in recordings]
         if as_json:
             typer.echo(json.dumps([{"source": r.source, "kind": r.kind,
@@ -134,6 +157,20 @@ def register(app: typer.Typer) -> None:
             if r.combined is not None:
                 console.print(_prediction_table(r.combined, f"combined ({method}, {r.combined.combined_from} "
                                                 "iterations)"))
+
+
+def default_tactile_model(root: Path) -> Path:
+    """The one tactile (image or video) model under DATA/models; none or several: one line saying so."""
+    from clothcli.learn.checkpoint import CHECKPOINT_FILE, model_network
+
+    models_dir = root / "models"
+    found = sorted(p for p in models_dir.glob(f"*/{CHECKPOINT_FILE}") if model_network(p) in ("tactile", "video"))
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        raise ClothError(f"no tactile model in {models_dir}; train one (`clothcli train tactile`) or pass --model")
+    names = ", ".join(str(p.parent) for p in found)
+    raise ClothError(f"{len(found)} tactile models in {models_dir} ({names}); choose one with --model")
 
 
 def _locate(path: Path, root: Path) -> Path:

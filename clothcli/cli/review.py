@@ -10,7 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root, open_catalog, parse_garment_id
+from clothcli.cli.common import Command, console, data_root, open_catalog, parse_garment_id
 from clothcli.errors import ClothError
 from clothcli.review import selection, verdicts
 from clothcli.store.catalog import CATALOG_FILENAME, Catalog
@@ -42,7 +42,7 @@ def _counts_table(title: str, counts: dict[str, int]) -> Table:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("review")
+    @app.command("review", cls=Command)
     def review_cmd(
         ctx: typer.Context,
         iterations: list[str] = typer.Argument(None, metavar="[ITER]...",
@@ -69,10 +69,11 @@ def register(app: typer.Typer) -> None:
         if iterations and mode != "--set":
             raise ClothError("iterations are named only with --set valid|invalid")
         garment_id = parse_garment_id(garment) if garment is not None else None
-        with open_catalog(ctx, create=False) as catalog:
+        with open_catalog(ctx, create=False, readonly=None if mode == "--export" else False) as catalog:
             if mode == "--set":
                 verdict = verdicts.check_verdict(set_verdict)
                 rows = selection.resolve_refs(catalog, list(iterations or []))
+                _refuse_unreadable(catalog, rows)
                 verdicts.set_verdicts(catalog, rows, verdict, author=author, note=note)
                 console.print(f"recorded {verdict} for {len(rows)} iteration(s)")
                 return
@@ -87,7 +88,7 @@ def register(app: typer.Typer) -> None:
             else:
                 _interactive(catalog, rows, author, images)
 
-    @app.command("show")
+    @app.command("show", cls=Command)
     def show_cmd(
         ctx: typer.Context,
         iteration: str = typer.Argument(..., metavar="ITER", help="An id, SESSION/INDEX, or a .h5 path."),
@@ -102,7 +103,7 @@ def register(app: typer.Typer) -> None:
         if out is not None and out.suffix.lower() != ".png":
             raise ClothError(f"--out {out}: the contact sheet is a PNG; name a .png file")
         root = data_root(ctx)
-        catalog = Catalog.open(root, create=False) if (root / CATALOG_FILENAME).exists() else None
+        catalog = Catalog.open(root, create=False, readonly=None) if (root / CATALOG_FILENAME).exists() else None
         try:
             insp = inspect_ref(catalog, iteration)
         finally:
@@ -119,6 +120,22 @@ def register(app: typer.Typer) -> None:
             table.add_row(key, value)
         console.print(table)
         show_image(console, path, terminal_can_show_images(console) if images is None else images, "contact sheet")
+
+
+def _refuse_unreadable(catalog: Catalog, rows: list) -> None:
+    """A verdict says what a person saw in the recording: none is recorded on a file that cannot be read."""
+    from clothcli.errors import RecordingError
+    from clothcli.store.recording import verify_frames
+
+    bad = []
+    for row in rows:
+        try:
+            verify_frames(catalog.iteration_path(row))
+        except RecordingError as exc:
+            bad.append(f"{row.ref} ({str(exc).removeprefix(str(catalog.iteration_path(row)) + ': ')})")
+    if bad:
+        raise ClothError(f"{len(bad)} recording(s) cannot be read, so no verdict was recorded: {bad[0]}"
+                         f"{f' and {len(bad) - 1} more' if len(bad) > 1 else ''}; `clothcli data check` lists them")
 
 
 def _export(catalog: Catalog, rows: list, export_dir: Path) -> None:

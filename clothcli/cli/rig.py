@@ -8,16 +8,16 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from clothcli.cli.common import console
+from clothcli.cli.common import Command, Group, console
 from clothcli.errors import ClothError, DeviceError
 
-rig_app = typer.Typer(help="Check the devices of a rig file.", no_args_is_help=True)
-calibrate_app = typer.Typer(help="Record calibration data of the mounted sensors.", no_args_is_help=True)
+rig_app = typer.Typer(cls=Group, help="Check the devices of a rig file.", no_args_is_help=True)
+calibrate_app = typer.Typer(cls=Group, help="Record calibration data of the mounted sensors.", no_args_is_help=True)
 
 RIG_OPTION_HELP = "Rig file (hardware/*.yaml)."
 
 
-@rig_app.command("check")
+@rig_app.command("check", cls=Command)
 def check_cmd(
     rig: Path = typer.Option(..., "--rig", help=RIG_OPTION_HELP),
     move: bool = typer.Option(False, "--move", help="Also make a small, limit-checked move of arm and gripper."),
@@ -54,7 +54,7 @@ def check_cmd(
         raise DeviceError(f"rig check: {len(failed)} of {len(reports)} devices failed ({', '.join(failed)})")
 
 
-@calibrate_app.command("gelsight")
+@calibrate_app.command("gelsight", cls=Command)
 def calibrate_gelsight_cmd(
     rig: Path = typer.Option(..., "--rig", help=RIG_OPTION_HELP),
     out: Path = typer.Option(None, "--out", help="PNG to write (default: the rig file's tactile.background, "

@@ -10,8 +10,9 @@ generator's seed is the dataset seed; each garment's session seed derives from (
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue as queue_module
-import signal
+import shutil
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -20,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from clothcli.children import kill_processes, start_worker
 from clothcli.collect.session import StopRequest, collect, new_plan, resume_plan
 from clothcli.errors import ClothError
-from clothcli.store.catalog import Catalog
+from clothcli.store.catalog import CATALOG_FILENAME, Catalog
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,73 @@ PRESETS = {
     "full": Preset(garments=153, iterations=43, total_iterations=6616),
     "small": Preset(garments=8, iterations=6, tactile_size=(320, 240)),
 }
+
+# Size and time of one simulated iteration, measured on the default rig (README, `## Collecting`): frames
+# deflate to ~0.8 of their raw 3 bytes per pixel, ~0.63 MB per iteration is the rest (depth image, patch,
+# background); the full preset averaged 13.7 frames per iteration, the paper's rig records 10-25. Time: one
+# core of this project's 2-core machine, quiet. Estimates err high: they guard the disk.
+FRAMES_PER_ITERATION = 14
+FRAME_BYTES_PER_PIXEL = 3 * 0.8
+ITERATION_OVERHEAD_BYTES = 0.63e6
+ITERATION_SECONDS = 0.12
+ITERATION_SECONDS_PER_PIXEL = 0.2e-6
+FREE_SPACE_MARGIN = 1.1  # refuse unless the free space exceeds the estimate by 10 %
+
+
+@dataclass(frozen=True)
+class DatasetEstimate:
+    iterations: int  # still to collect (a re-run counts only what is missing)
+    bytes: float
+    seconds: float
+    free_bytes: int
+    where: Path  # the existing folder the free space was measured on
+
+    @property
+    def fits(self) -> bool:
+        return self.free_bytes >= self.bytes * FREE_SPACE_MARGIN
+
+
+def iteration_bytes(tactile_size: tuple[int, int]) -> float:
+    return ITERATION_OVERHEAD_BYTES + FRAMES_PER_ITERATION * tactile_size[0] * tactile_size[1] * FRAME_BYTES_PER_PIXEL
+
+
+def iteration_seconds(tactile_size: tuple[int, int]) -> float:
+    return ITERATION_SECONDS + ITERATION_SECONDS_PER_PIXEL * tactile_size[0] * tactile_size[1]
+
+
+def estimate_dataset(root: Path, jobs: list[GarmentJob], tactile_size: tuple[int, int], n_workers: int
+                     ) -> DatasetEstimate:
+    """Disk and time the jobs will still take at this GelSight resolution, and the free space where they go."""
+    todo = remaining_iterations(root, jobs)
+    parallel = max(1, min(n_workers, os.cpu_count() or 1, len(jobs)))
+    where = existing_folder(root)
+    return DatasetEstimate(todo, todo * iteration_bytes(tactile_size), todo * iteration_seconds(tactile_size)
+                           / parallel, free_bytes(where), where)
+
+
+def existing_folder(path: Path) -> Path:
+    path = Path(path).absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def free_bytes(folder: Path) -> int:
+    """Free space for this user on the file system holding `folder`."""
+    return int(shutil.disk_usage(folder).free)
+
+
+def remaining_iterations(root: Path, jobs: list[GarmentJob]) -> int:
+    """Iterations the jobs still have to collect: a re-run of the same command skips what is stored."""
+    if not (Path(root) / CATALOG_FILENAME).exists():
+        return sum(j.iterations for j in jobs)
+    with Catalog.open(root, create=False, readonly=None) as catalog:
+        left = 0
+        for job in jobs:
+            existing = dataset_session(catalog, job.garment_id, job.dataset_seed)
+            done = catalog.next_iteration_index(existing["session_id"]) if existing else 0
+            left += max(0, job.iterations - done)
+    return left
 
 
 def iterations_per_garment(garments: int, iterations: int, total: int | None = None) -> list[int]:
@@ -126,51 +195,74 @@ def collect_garment(job: GarmentJob, events: Any = None, stop_event: Any = None)
         catalog.close()
 
 
-def _ignore_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish their iteration
+_worker_events: Any = None  # set in each worker process by `_start_dataset_worker`
+_worker_stop: Any = None
+
+
+def _start_dataset_worker(parent_pid: int, events: Any, stop_event: Any) -> None:
+    global _worker_events, _worker_stop
+    start_worker(parent_pid)  # signals are the parent's to decide; die with the parent
+    _worker_events, _worker_stop = events, stop_event
+
+
+def _collect_in_worker(job: GarmentJob) -> GarmentOutcome:
+    return collect_garment(job, _worker_events, _worker_stop)
 
 
 def run_dataset(jobs: list[GarmentJob], n_workers: int, on_iteration: Callable[[int, int, int], None] | None = None,
                 on_garment: Callable[[GarmentOutcome], None] | None = None) -> list[GarmentOutcome]:
     """Run the garments' sessions on `n_workers` processes; `on_iteration(garment, iterations, contacts)`
-    reports progress. Ctrl-C: every worker finishes its iteration in
-    flight, the sessions are marked interrupted, and KeyboardInterrupt is raised here afterwards."""
+    reports progress. Ctrl-C (or SIGTERM/SIGHUP, which the CLI hands to the same handler): every worker
+    finishes its iteration in flight, the sessions are marked interrupted, and KeyboardInterrupt is raised
+    here afterwards; a second one abandons the iterations in flight (workers killed, no partial file under
+    a final name). No worker outlives this call."""
     ctx = multiprocessing.get_context("spawn")
     outcomes: list[GarmentOutcome] = []
-    with ctx.Manager() as manager:
-        events, stop_event = manager.Queue(), manager.Event()
-        interrupted = False
-        with ProcessPoolExecutor(max_workers=max(1, n_workers), mp_context=ctx, initializer=_ignore_sigint) as pool:
-            pending = {pool.submit(collect_garment, job, events, stop_event) for job in jobs}
+    events, stop_event = ctx.Queue(), ctx.Event()  # inherited by the workers: no manager process to leak
+    interrupted = abandoned = False
+    pool = ProcessPoolExecutor(max_workers=max(1, n_workers), mp_context=ctx, initializer=_start_dataset_worker,
+                               initargs=(os.getpid(), events, stop_event))
+    try:
+        pending = {pool.submit(_collect_in_worker, job) for job in jobs}
 
-            def drain() -> None:
-                while True:
-                    try:
-                        gid, _, iterations, contacts = events.get_nowait()
-                    except queue_module.Empty:
-                        return
-                    if on_iteration and iterations:
-                        on_iteration(gid, iterations, contacts)
-
-            while pending:
+        def drain() -> None:
+            while True:
                 try:
-                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    drain()
-                    for fut in finished:
-                        if fut.cancelled():
-                            continue
-                        outcome = fut.result()
-                        outcomes.append(outcome)
-                        if on_garment:
-                            on_garment(outcome)
-                except KeyboardInterrupt:
-                    interrupted = True
-                    stop_event.set()  # running sessions stop after their iteration in flight
-                    for fut in pending:
-                        fut.cancel()  # garments not started stay untouched: a re-run starts them
-            drain()
-        if interrupted:
-            raise KeyboardInterrupt
+                    gid, _, iterations, contacts = events.get_nowait()
+                except (queue_module.Empty, OSError, ValueError):
+                    return
+                if on_iteration and iterations:
+                    on_iteration(gid, iterations, contacts)
+
+        while pending:
+            try:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                drain()
+                for fut in finished:
+                    if fut.cancelled():
+                        continue
+                    outcome = fut.result()
+                    outcomes.append(outcome)
+                    if on_garment:
+                        on_garment(outcome)
+            except KeyboardInterrupt:
+                if interrupted:  # the second signal: give up the iterations in flight
+                    abandoned = True
+                    break
+                interrupted = True
+                stop_event.set()  # running sessions stop after their iteration in flight
+                for fut in pending:
+                    fut.cancel()  # garments not started stay untouched: a re-run starts them
+        drain()
+    finally:
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        if workers and (abandoned or not (interrupted or len(outcomes) == len(jobs))):
+            kill_processes(workers)  # abandoned, or an error here: nothing waits for their iterations
+        pool.shutdown(wait=True, cancel_futures=True)
+        events.close()
+        events.join_thread()
+    if interrupted:
+        raise KeyboardInterrupt
     return sorted(outcomes, key=lambda o: o.garment_id)
 
 

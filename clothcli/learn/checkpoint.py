@@ -60,6 +60,16 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return doc
 
 
+def model_network(path: str | Path) -> str | None:
+    """The network of a model file ('tactile', 'video', 'depth'), or None if it is not a clothcli model; the
+    weights are memory-mapped, not read, so scanning a folder of large models stays cheap."""
+    try:
+        doc = torch.load(Path(path), map_location="cpu", weights_only=True, mmap=True)
+    except Exception:  # noqa: BLE001 - anything unreadable is simply not a model here
+        return None
+    return doc.get("network") if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME else None
+
+
 def check_schema(doc: dict[str, Any], schema: Schema, path: str | Path = "model") -> None:
     """A model's class indices mean something only under the schema it was trained with."""
     if doc["network"] == "depth":

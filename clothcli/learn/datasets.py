@@ -25,7 +25,7 @@ from clothcli.learn.preprocess import add_intensity_offset, depth_input, tactile
 from clothcli.perception.contact import judge_contact
 from clothcli.perception.frames import jittered_sequence_indices, sequence_indices
 from clothcli.schema import Schema
-from clothcli.store.catalog import Catalog
+from clothcli.store.catalog import LEARNING_KINDS, Catalog
 from clothcli.store.recording import open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
@@ -47,11 +47,13 @@ def head_sizes(network: str, schema: Schema) -> dict[str, int]:
     return {p.key: p.n_classes for p in schema.properties}
 
 
-def collect_samples(catalog: Catalog, schema: Schema, network: str) -> list[Sample]:
-    """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target."""
+def collect_samples(catalog: Catalog, schema: Schema, network: str,
+                    kinds: tuple[str, ...] = LEARNING_KINDS) -> list[Sample]:
+    """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target.
+    Only iterations of sessions of `kinds` (default: collect and import, not explore; see options.learning_kinds)."""
     labels_of: dict[int, dict[str, int]] = {}
     out: list[Sample] = []
-    for row in catalog.iterations():
+    for row in catalog.iterations(kinds=kinds):
         ok = row.effective_valid
         if network == "depth":
             targets: tuple[int, ...] = (int(ok),)

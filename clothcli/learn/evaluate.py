@@ -19,6 +19,8 @@ from clothcli.learn import ddp
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, collect_samples, make_dataset, worker_init
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
+from clothcli.learn.options import learning_kinds
+from clothcli.learn.provenance import check_model_dataset
 from clothcli.learn.splits import Split
 from clothcli.learn.train import labelled, partition
 from clothcli.schema import Schema
@@ -53,6 +55,12 @@ class ModelEval:
     names: dict[str, str]
     scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
     grip: dict[str, GripScore] = field(default_factory=dict)
+    kinds: list[str] = field(default_factory=list)  # session kinds measured on (collect, import[, explore])
+    dataset_note: str = ""  # set where the model is measured on another dataset than its own (--data)
+
+    @property
+    def measured(self) -> bool:
+        return bool(self.counts.get("val") or self.counts.get("test"))
 
     def accuracy(self, set_name: str, key: str) -> float | None:
         return next((s.accuracy for s in self.scores[set_name] if s.key == key), None)
@@ -80,16 +88,21 @@ def grip_score(probs: np.ndarray, targets: np.ndarray) -> GripScore:
 
 
 def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: int = 0, device: str = "cpu",
-                   batch: int = 32, progress=None) -> ModelEval:
+                   batch: int = 32, progress=None, include: tuple[str, ...] = (), explicit_data: bool = True
+                   ) -> ModelEval:
+    """Table II of one model on the store at `root`, on its split's seen and unseen garments. A store other
+    than the model's own is refused unless `explicit_data` (the user named it) and its garments are there."""
     path = resolve_model_path(model_path)
     doc = load_checkpoint(path)
     check_schema(doc, schema, path)
+    kinds = learning_kinds(include)
+    with Catalog.open(root, create=False, readonly=None) as catalog:
+        note = check_model_dataset(doc, catalog, explicit_data, model_path) or ""
+        samples = labelled(collect_samples(catalog, schema, doc["network"], kinds))
     model = model_from_checkpoint(doc)
     torch_device = ddp.resolve_device(device, ddp.DistEnv())
     model.to(torch_device)
     network, keys, sizes = doc["network"], list(doc["head_keys"]), list(doc["head_sizes"])
-    with Catalog.open(root, create=False) as catalog:
-        samples = labelled(collect_samples(catalog, schema, network))
     parts = partition(samples, Split.from_dict(doc["split"]))
     contact = None
     if network != "depth":
@@ -101,7 +114,8 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
         chance = {p.key: p.chance for p in schema.properties}
         names = {p.key: p.name for p in schema.properties}
     result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
-                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {})
+                       int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {},
+                       kinds=list(kinds), dataset_note=note)
     for set_name, role in SETS.items():
         dataset = make_dataset(network, root, parts[role], contact, tuple(doc["input_hw"]), False, 0)
         loader = DataLoader(dataset, batch_size=batch, num_workers=workers, worker_init_fn=worker_init)

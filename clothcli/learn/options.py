@@ -6,3 +6,18 @@ PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")
 COMBINE_METHODS = ("product", "mean")
+INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them
+
+
+def learning_kinds(include: tuple[str, ...] | list[str] = ()) -> tuple[str, ...]:
+    """The session kinds learned from and measured on: collect and import, plus what `--include` adds. The
+    robot's own explore trials are chosen by a depth network: left in silently, they would change what an
+    evaluation measures (and include grips a depth network picked itself)."""
+    from clothcli.errors import ClothError
+    from clothcli.store.catalog import LEARNING_KINDS
+
+    unknown = [k for k in include if k not in INCLUDE_KINDS]
+    if unknown:
+        raise ClothError(f"--include {unknown[0]!r}: choose {' | '.join(INCLUDE_KINDS)} (collect and import "
+                         "sessions are always used)")
+    return LEARNING_KINDS + tuple(k for k in INCLUDE_KINDS if k in include)

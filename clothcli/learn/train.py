@@ -37,9 +37,10 @@ from clothcli.learn.datasets import (
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
+from clothcli.learn.options import learning_kinds
 from clothcli.learn.splits import SPLIT_MODES, Split, load_split_file, make_split
 from clothcli.schema import Schema, load_schema
-from clothcli.store.catalog import Catalog, utc_now
+from clothcli.store.catalog import Catalog, folder_writable, utc_now
 
 METRICS_FILE = "metrics.csv"
 SPLIT_FILE = "split.json"
@@ -62,8 +63,10 @@ class TrainConfig:
     split: str = "random"
     split_file: str | None = None
     pretrained: str | None = None
+    include: list[str] = field(default_factory=list)  # session kinds beyond collect/import (`--include explore`)
 
     def check(self) -> None:
+        learning_kinds(self.include)
         if self.network not in NETWORKS:
             raise ClothError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
         arch_spec(self.arch)
@@ -89,7 +92,7 @@ class TrainResult:
 def split_for(catalog: Catalog, schema: Schema, config: TrainConfig) -> Split:
     if config.split_file:
         return load_split_file(config.split_file)
-    rows = catalog.iterations()
+    rows = catalog.iterations(kinds=learning_kinds(config.include))
     splits = {int(g["garment_id"]): g.get("split") for g in catalog.garments()}
     return make_split(garment_strata(catalog, schema), [(r.garment_id, r.path, r.effective_valid) for r in rows],
                       config.seed, config.split, splits)
@@ -151,6 +154,8 @@ def train(root: Path, out_dir: Path, config: TrainConfig, resume: bool = False, 
           schema: Schema | None = None) -> TrainResult:
     """Train `config.network` on the store at `root`; write the model and its log into `out_dir`."""
     config.check()
+    if not folder_writable(out_dir):
+        raise ClothError(f"cannot write the model to {out_dir}: the folder is read-only; pass --out DIR")
     env = ddp.env_from_torchrun()
     device = ddp.resolve_device(config.device, env)
     out_dir = Path(out_dir)
@@ -183,9 +188,10 @@ def _previous(ckpt_path: Path, config: TrainConfig, resume: bool, schema: Schema
 def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, previous: dict[str, Any] | None,
            env: ddp.DistEnv, device: torch.device, schema: Schema, console: Console | None) -> TrainResult:
     _seed_everything(config.seed + env.rank)
-    with Catalog.open(root, create=False) as catalog:
-        samples = labelled(collect_samples(catalog, schema, config.network))
+    with Catalog.open(root, create=False, readonly=None) as catalog:
+        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include)))
         split = Split.from_dict(previous["split"]) if previous else split_for(catalog, schema, config)
+        dataset_id = catalog.catalog_id
     if not samples:
         what = "iterations" if config.network == "depth" else "effectively valid iterations of labelled garments"
         raise ClothError(f"no {what} in {root}; collect and label data first")
@@ -246,8 +252,9 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
             if env.is_main:
                 row.update(_validate(model, val_set, config, device, keys, sizes))
                 history.append(row)
-                save_checkpoint(ckpt_path, _payload(model, optimizer, config, schema, split, epoch, history,
-                                                    trained_s, keys, sizes, spec.input_hw, counts, root))
+                save_checkpoint(ckpt_path, {**_payload(model, optimizer, config, schema, split, epoch, history,
+                                                       trained_s, keys, sizes, spec.input_hw, counts, root),
+                                            "dataset_id": dataset_id})
                 _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)
     return TrainResult(ckpt_path, history, trained_s, counts)

@@ -8,9 +8,11 @@ from the files. WAL mode and a busy timeout let several collecting processes sha
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import sqlite3
 import time
+import urllib.parse
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -24,6 +26,8 @@ CATALOG_FILENAME = "catalog.sqlite"
 RECORDINGS_DIR = "recordings"
 LABEL_KINDS = ("person", "imported", "sim_truth")  # precedence: a person's label wins
 VERDICTS = ("valid", "invalid")
+SESSION_KINDS = ("collect", "import", "explore")
+LEARNING_KINDS = ("collect", "import")  # what train/eval learn from by default: not the robot's own explore trials
 
 _SCHEMA_SQL = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -145,17 +149,36 @@ LEFT JOIN reviews r ON r.id = (SELECT MAX(id) FROM reviews WHERE iteration_id = 
 class Catalog:
     """One open catalog. Every write is its own committed transaction: a crash loses nothing decided."""
 
-    def __init__(self, root: Path, conn: sqlite3.Connection):
+    def __init__(self, root: Path, conn: sqlite3.Connection, read_only: bool = False):
         self.root = root
         self.conn = conn
+        self.read_only = read_only
 
     # ---- opening -------------------------------------------------------------------------------
     @classmethod
-    def open(cls, root: str | Path, create: bool = True) -> Catalog:
+    def open(cls, root: str | Path, create: bool = True, readonly: bool | None = False) -> Catalog:
+        """Open (or create) the catalog at `root`.
+
+        `readonly=False`: for commands that write; a store that cannot be written is refused in one line.
+        `readonly=None`: for commands that only read; a store that cannot be written (an archive, a shared
+        read-only mount) is opened read-only. `readonly=True`: always read-only.
+        """
         root_path = Path(root)
+        if root_path.exists() and not root_path.is_dir():
+            raise CatalogError(f"{root_path} is a file, not a dataset folder (--data names a folder)")
         db = root_path / CATALOG_FILENAME
         if not db.exists() and not create:
             raise CatalogError(f"no catalog at {db}; collect or import data first (or pass --data DIR)")
+        writable = store_writable(root_path)
+        if readonly is None:
+            readonly = not writable
+        if readonly:
+            if not db.exists():
+                raise CatalogError(f"no catalog at {db}; collect or import data first (or pass --data DIR)")
+            return cls(root_path, _connect_read_only(db), read_only=True)
+        if not writable:
+            raise CatalogError(f"the dataset at {root_path} is read-only (a read-only folder or mount); this "
+                               "command writes to it: copy the dataset somewhere writable, or pass --data DIR")
         root_path.mkdir(parents=True, exist_ok=True)
         try:
             conn = sqlite3.connect(db, timeout=60.0, isolation_level=None)
@@ -171,19 +194,21 @@ class Catalog:
 
     @staticmethod
     def _migrate(conn: sqlite3.Connection, db: Path) -> None:
-        has_meta = conn.execute("SELECT name FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
-        if has_meta:
-            row = conn.execute("SELECT value FROM meta WHERE key='catalog_version'").fetchone()
-            version = int(row[0]) if row else 0
-            if version > CATALOG_VERSION:
-                raise CatalogError(
-                    f"{db}: catalog version {version} was written by a newer clothcli "
-                    f"(this one reads up to {CATALOG_VERSION}); upgrade clothcli"
-                )
+        _check_version(conn, db)
         _retry(lambda: conn.executescript("BEGIN IMMEDIATE;" + _SCHEMA_SQL + "COMMIT;"))
         _retry(lambda: conn.execute(
             "INSERT OR IGNORE INTO meta(key, value) VALUES ('catalog_version', ?)", (str(CATALOG_VERSION),)
         ))
+        # a stable id of this dataset: a model records it, so eval/explore know the store it was trained on
+        _retry(lambda: conn.execute(
+            "INSERT OR IGNORE INTO meta(key, value) VALUES ('catalog_id', ?)", (secrets.token_hex(8),)
+        ))
+
+    @property
+    def catalog_id(self) -> str | None:
+        """This dataset's stable id (None only for an old catalog never opened for writing since)."""
+        row = self.conn.execute("SELECT value FROM meta WHERE key = 'catalog_id'").fetchone()
+        return None if row is None else str(row[0])
 
     def close(self) -> None:
         self.conn.close()
@@ -305,11 +330,26 @@ class Catalog:
         out["config"] = json.loads(out.pop("config_json") or "{}")
         return out
 
-    def sessions(self, garment_id: int | None = None) -> list[dict[str, Any]]:
-        sql, params = "SELECT session_id FROM sessions", ()
-        if garment_id is not None:
-            sql, params = sql + " WHERE garment_id = ?", (int(garment_id),)
-        return [self.session(r[0]) for r in self.conn.execute(sql + " ORDER BY started_at", params)]
+    def sessions(self, garment_id: int | None = None, kind: str | None = None) -> list[dict[str, Any]]:
+        where, params = _where(("garment_id = ?", garment_id), ("kind = ?", kind))
+        sql = "SELECT session_id FROM sessions" + where + " ORDER BY started_at, session_id"
+        return [self.session(r[0]) for r in self.conn.execute(sql, params)]
+
+    def session_summaries(self, garment_id: int | None = None, kind: str | None = None) -> list[dict[str, Any]]:
+        """Each session with its iteration counts (by outcome and by review state), oldest first."""
+        where, params = _where(("s.garment_id = ?", garment_id), ("s.kind = ?", kind))
+        sql = f"""
+        SELECT s.session_id, s.garment_id, s.kind, s.status, s.rig_name, s.seed, s.sensor_id, s.planned_iterations,
+               s.started_at, s.finished_at, COUNT(i.id) AS iterations, COALESCE(SUM(i.contact), 0) AS contact,
+               COALESCE(SUM(i.outcome = 'fault'), 0) AS faults, COALESCE(SUM(i.n_frames), 0) AS frames,
+               COALESCE(SUM(r.verdict = 'valid'), 0) AS valid, COALESCE(SUM(r.verdict = 'invalid'), 0) AS invalid,
+               COALESCE(SUM(r.verdict IS NULL AND i.id IS NOT NULL), 0) AS unreviewed,
+               COALESCE(SUM(CASE WHEN r.verdict IS NULL THEN i.contact ELSE r.verdict = 'valid' END), 0) AS usable
+        FROM sessions s
+        LEFT JOIN iterations i ON i.session_id = s.session_id
+        LEFT JOIN reviews r ON r.id = (SELECT MAX(id) FROM reviews WHERE iteration_id = i.id)
+        {where} GROUP BY s.session_id ORDER BY s.started_at, s.session_id"""
+        return [dict(r) for r in self.conn.execute(sql, params)]
 
     def next_iteration_index(self, session_id: str) -> int:
         row = self.conn.execute("SELECT MAX(iteration_index) FROM iterations WHERE session_id = ?",
@@ -355,16 +395,16 @@ class Catalog:
              rec.finished_at, int(iteration_id)),
         )
 
-    def iterations(self, garment_id: int | None = None, session_id: str | None = None) -> list[IterationRow]:
-        where, params = [], []
-        if garment_id is not None:
-            where.append("i.garment_id = ?")
-            params.append(int(garment_id))
-        if session_id is not None:
-            where.append("i.session_id = ?")
-            params.append(session_id)
-        sql = _ITER_SELECT + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY i.id"
-        return [_iter_row(r) for r in self.conn.execute(sql, params)]
+    def iterations(self, garment_id: int | None = None, session_id: str | None = None,
+                   kinds: tuple[str, ...] | None = None) -> list[IterationRow]:
+        """Index rows, oldest first; `kinds`: only iterations of sessions of these kinds (e.g. LEARNING_KINDS)."""
+        where, params = _where(("i.garment_id = ?", garment_id), ("i.session_id = ?", session_id))
+        if kinds is not None:
+            marks = ", ".join("?" for _ in kinds)
+            where += (" AND " if where else " WHERE ") + (
+                f"i.session_id IN (SELECT session_id FROM sessions WHERE kind IN ({marks}))")
+            params = (*params, *kinds)
+        return [_iter_row(r) for r in self.conn.execute(_ITER_SELECT + where + " ORDER BY i.id", params)]
 
     def iteration(self, ref: str | int) -> IterationRow:
         """An iteration by id (`17`), by `SESSION/INDEX`, or by file path."""
@@ -446,6 +486,69 @@ class Catalog:
             "SELECT * FROM reviews WHERE iteration_id = ? ORDER BY id", (int(iteration_id),))]
 
 
+def _where(*conditions: tuple[str, Any]) -> tuple[str, tuple]:
+    """A WHERE clause of the conditions whose value is given (None: no filter)."""
+    used = [(sql, value) for sql, value in conditions if value is not None]
+    if not used:
+        return "", ()
+    return " WHERE " + " AND ".join(sql for sql, _ in used), tuple(value for _, value in used)
+
+
+def store_writable(root: Path) -> bool:
+    """Whether the dataset at `root` (or the folder it would be created in) can be written: the catalog file
+    and its folder (SQLite's WAL and shared-memory files, the recordings). os.access also sees a read-only
+    mount, which holds even for root."""
+    db = root / CATALOG_FILENAME
+    if db.exists() and not os.access(db, os.W_OK):
+        return False
+    return folder_writable(root)
+
+
+def folder_writable(path: Path) -> bool:
+    """Whether `path` (or, where it does not exist yet, the folder it would be created in) can be written."""
+    existing = Path(path).absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    return os.access(existing, os.W_OK | os.X_OK)
+
+
+def _check_version(conn: sqlite3.Connection, db: Path) -> None:
+    has_meta = conn.execute("SELECT name FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
+    if has_meta:
+        row = conn.execute("SELECT value FROM meta WHERE key='catalog_version'").fetchone()
+        version = int(row[0]) if row else 0
+        if version > CATALOG_VERSION:
+            raise CatalogError(
+                f"{db}: catalog version {version} was written by a newer clothcli "
+                f"(this one reads up to {CATALOG_VERSION}); upgrade clothcli"
+            )
+
+
+def _connect_read_only(db: Path) -> sqlite3.Connection:
+    """A read-only connection. SQLite reads a WAL database read-only only where it can open its shared-memory
+    file; in a read-only folder after a clean close there is none (and no WAL), and the file is opened as
+    immutable instead. A leftover WAL there holds commits that only a writable open could see: refused."""
+    uri = "file:" + urllib.parse.quote(str(db.resolve()))
+    wal = db.with_name(db.name + "-wal")
+    for mode in ("mode=ro", "immutable=1"):
+        if mode == "immutable=1" and wal.exists() and wal.stat().st_size > 0:
+            raise CatalogError(f"{db}: the store is read-only and {wal.name} still holds commits; open it once "
+                               "where it is writable (any clothcli command) to fold them in")
+        try:
+            conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=60.0, isolation_level=None)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA busy_timeout = 60000")
+            _check_version(conn, db)
+            conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError as exc:
+            if "unable to open" not in str(exc):
+                raise CatalogError(f"{db}: not a readable catalog ({exc})") from None
+        except sqlite3.DatabaseError as exc:
+            raise CatalogError(f"{db}: not a readable catalog ({exc})") from None
+    raise CatalogError(f"{db}: cannot be opened read-only")
+
+
 def _iter_row(r: sqlite3.Row) -> IterationRow:
     return IterationRow(
         id=int(r[0]), session_id=r[1], iteration_index=int(r[2]), garment_id=int(r[3]), path=r[4],
@@ -469,6 +572,9 @@ def _retry(fn: Any, attempts: int = 20) -> Any:
         try:
             return fn()
         except sqlite3.OperationalError as exc:
+            if "readonly" in str(exc):
+                raise CatalogError("the dataset is read-only (a read-only folder or mount); this command "
+                                   "writes to it: copy the dataset somewhere writable") from None
             if "locked" not in str(exc) and "busy" not in str(exc):
                 raise
             if attempt == attempts - 1:

@@ -80,8 +80,9 @@ def check_dataset(catalog: Catalog, schema: Schema | None = None, every_frame: b
     report.files, report.rows = len(finished), len(rows)
     on_disk = {_rel(catalog, p): p for p in finished}
     sessions = {s["session_id"]: s for s in catalog.sessions()}
+    taken = {(row.session_id, row.iteration_index): rel for rel, row in rows.items()}  # SESSION/INDEX → file
     for rel, path in on_disk.items():
-        _check_file(catalog, report, rel, path, rows.get(rel), sessions, every_frame)
+        _check_file(catalog, report, rel, path, rows.get(rel), sessions, every_frame, taken)
         if advance is not None:
             advance()
     for rel, row in rows.items():
@@ -105,7 +106,7 @@ def check_dataset(catalog: Catalog, schema: Schema | None = None, every_frame: b
 
 
 def _check_file(catalog: Catalog, report: CheckReport, rel: str, path: Path, row, sessions: dict,
-                every_frame: bool) -> None:
+                every_frame: bool, taken: dict[tuple[str, int], str]) -> None:
     try:
         facts = read_facts(path)
         verify_frames(path, every_frame=every_frame)
@@ -113,6 +114,12 @@ def _check_file(catalog: Catalog, report: CheckReport, rel: str, path: Path, row
         report.add(ERROR, "unreadable", rel, str(exc).removeprefix(f"{path}: "))
         return
     if row is None:
+        ref = (facts.record.session_id, int(facts.record.iteration_index))
+        if ref in taken:  # a copy of another file's iteration: no index can hold both, --fix would refuse it
+            report.add(ERROR, "duplicate", rel, f"{facts.record.iteration_id} is also the iteration of {taken[ref]}; "
+                       "this copy cannot be indexed: move it out of recordings/ (or delete it)")
+            return
+        taken[ref] = rel
         report.orphans.append(facts)
         report.add(ERROR, "orphaned", rel, f"{facts.record.iteration_id} has no catalog row; "
                    "`clothcli data check --fix` or `data reindex` indexes it")

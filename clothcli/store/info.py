@@ -6,7 +6,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from clothcli.schema import Schema
-from clothcli.store.catalog import Catalog
+from clothcli.store.catalog import LEARNING_KINDS, Catalog
 
 
 @dataclass
@@ -18,8 +18,10 @@ class GarmentSummary:
     valid: int = 0  # reviewed valid
     invalid: int = 0  # reviewed invalid
     unreviewed: int = 0
-    usable: int = 0  # effective_valid: the person's verdict, else the automatic contact verdict
+    usable: int = 0  # effective_valid (the verdict, else the automatic one) in collect/import sessions
+    explore_trials: int = 0  # iterations of explore sessions: counted above, not used for learning by default
     frames: int = 0
+    session_kinds: dict[str, int] = field(default_factory=dict)  # kind → sessions
     labelled: int = 0  # properties with a current label (under this schema)
     missing_labels: int = 0  # properties without one
     label_kinds: dict[str, int] = field(default_factory=dict)  # kind → properties it decides
@@ -47,19 +49,26 @@ class DatasetSummary:
         return tot
 
 
-_SUMMED = ("sessions", "iterations", "valid", "invalid", "unreviewed", "usable", "frames")
+_SUMMED = ("sessions", "iterations", "valid", "invalid", "unreviewed", "usable", "explore_trials", "frames")
 
 
 def dataset_summary(catalog: Catalog, schema: Schema) -> DatasetSummary:
     by_id = {int(g["garment_id"]): GarmentSummary(int(g["garment_id"]), g["source"]) for g in catalog.garments()}
+    kind_of: dict[str, str] = {}
     for s in catalog.sessions():
-        by_id.setdefault(int(s["garment_id"]), GarmentSummary(int(s["garment_id"]), "?")).sessions += 1
+        g = by_id.setdefault(int(s["garment_id"]), GarmentSummary(int(s["garment_id"]), "?"))
+        g.sessions += 1
+        g.session_kinds[s["kind"]] = g.session_kinds.get(s["kind"], 0) + 1
+        kind_of[s["session_id"]] = s["kind"]
     for row in catalog.iterations():
         g = by_id.setdefault(row.garment_id, GarmentSummary(row.garment_id, "?"))
         g.iterations += 1
         g.frames += row.n_frames
         setattr(g, row.review_state, getattr(g, row.review_state) + 1)
-        g.usable += row.effective_valid
+        if kind_of.get(row.session_id) in LEARNING_KINDS:
+            g.usable += row.effective_valid
+        elif kind_of.get(row.session_id) == "explore":
+            g.explore_trials += 1
     n_props = len(schema.properties)
     for g in by_id.values():
         rows = catalog.label_rows(g.garment_id, schema)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +22,18 @@ IMAGES_ENV = "CLOTHCLI_IMAGES"
 def terminal_can_show_images(console: Console) -> bool:
     if os.environ.get(IMAGES_ENV, "").strip().lower() in ("0", "no", "off", "false"):
         return False
-    if not console.is_terminal or os.environ.get("TERM", "") in ("", "dumb"):
+    if not console.is_terminal or os.environ.get("TERM", "") in ("", "dumb") or not _terminal_has_size():
         return False
     return load_terminal_images() is not None
+
+
+def _terminal_has_size() -> bool:
+    """A terminal that reports 0 columns or rows (`script`, some CI terminals) cannot place an image."""
+    try:
+        size = os.get_terminal_size(sys.__stdout__.fileno())
+    except (OSError, ValueError, AttributeError):
+        return False
+    return size.columns > 0 and size.lines > 0
 
 
 def load_terminal_images() -> Any | None:
@@ -57,6 +67,6 @@ def image_renderable(path: Path, console: Console, max_width_cells: int = 160) -
 
 def show_image(console: Console, path: Path, enabled: bool, label: str = "preview") -> None:
     """Show the PNG inline where the terminal can; always say where it lies so it can be opened."""
-    if enabled and load_terminal_images() is not None:
+    if enabled and _terminal_has_size() and load_terminal_images() is not None:
         console.print(image_renderable(path, console))
     console.print(f"{label}: {path}", highlight=False, soft_wrap=True)

@@ -17,6 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from clothcli.children import start_worker
 from clothcli.errors import ClothError, DatasetError, LabelError, RecordingError
 from clothcli.importers.icra18.labels import convert_labels
 from clothcli.importers.icra18.metadata import Metadata, Problem, TrialEntry, parse_metadata
@@ -69,6 +70,7 @@ class ImportReport:
     garments_created: int = 0
     labels_written: int = 0
     problems: list[Problem] = field(default_factory=list)
+    archive_notes: list[str] = field(default_factory=list)  # the archive itself is damaged or truncated
 
     @property
     def not_imported(self) -> int:
@@ -196,6 +198,7 @@ class Icra18Importer:
         meta = parse_metadata(index.documents)
         report = ImportReport(trials_listed=len(meta.entries), problems=list(meta.problems))
         report.problems += [Problem(Path(index.origin).name, note) for note in index.notes]
+        report.archive_notes = list(index.notes)
         self.check_no_foreign_garments(meta)
         self.ensure_garments(meta, report)
         self.ensure_labels(meta, report)
@@ -262,7 +265,8 @@ def _converted(todo: list[tuple[TrialLocation, TrialIdentity, str]], jobs: int) 
             yield convert_and_write(*args)
         return
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=start_worker,
+                             initargs=(os.getpid(),)) as pool:
         pending: set[Future[TrialOutcome]] = set()
         queue = iter(todo)
         try:
