@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 
@@ -25,8 +26,6 @@ _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 @contextmanager
 def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
     """While inside: SIGTERM and SIGHUP do what SIGINT does now; each signal number is appended to `received`."""
-    import threading
-
     if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
         yield
         return
@@ -39,10 +38,22 @@ def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
         else:  # SIG_DFL, or SIG_IGN as a shell leaves it for a background job: SIGTERM still stops
             raise KeyboardInterrupt
 
+    def redeliver(unraisable) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
+        """An interrupt raised where Python ignores exceptions (an at-fork hook, e.g. while a DataLoader forks
+        its workers) would be lost: the command would run on. Send the signal again, a moment later from
+        another thread, so that it is handled outside this hook."""
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            sig = received[-1] if received else signal.SIGINT
+            threading.Timer(0.1, os.kill, (os.getpid(), sig)).start()
+            return
+        previous_hook(unraisable)
+
     previous = {sig: signal.signal(sig, forward) for sig in STOP_SIGNALS}
+    previous_hook, sys.unraisablehook = sys.unraisablehook, redeliver
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
