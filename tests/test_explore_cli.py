@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-from explore_store import shared_store
 
 from clothcli.cli.app import run
 from clothcli.collect.procedure import PerceptionSettings, perceive
@@ -20,14 +19,9 @@ from clothcli.store.catalog import Catalog
 from clothcli.store.recording import read_iteration
 
 
-@pytest.fixture(scope="session")
-def built(tmp_path_factory):
-    return shared_store(tmp_path_factory)
-
-
 @pytest.fixture
-def store(built, tmp_path):
-    return built.copy(tmp_path)
+def store(explore_copy):  # conftest.py: a copy of the session's small benchmark and its models
+    return explore_copy
 
 
 def _explore(store, *args: str) -> list[str]:

@@ -281,6 +281,20 @@ def test_a_cloth_with_bad_or_no_labels_is_imported_unlabelled_and_reported(tmp_p
         assert cat.label_history(1) == [] and cat.label_history(2) == []
 
 
+def test_a_truncated_tar_exits_1_on_the_command_line_and_the_whole_tar_completes_it(fx, tmp_path, capsys):
+    """Issue 18, item 11: a cut download imported what it could and said so, but exited 0."""
+    tar = write_icra18_tar(fx.root, tmp_path / "Data_ICRA18.tar")
+    cut = tmp_path / "cut.tar"
+    cut.write_bytes(tar.read_bytes()[: int(tar.stat().st_size * 0.6)])
+    store = tmp_path / "store"
+    assert run(["data", "import-icra18", str(cut), "--data", str(store)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "truncated" in err and "download it again" in err
+    assert run(["data", "import-icra18", str(tar), "--data", str(store)]) == 0
+    with Catalog.open(store) as cat:
+        assert len(cat.iterations()) == len(fx.good)
+
+
 def test_a_truncated_tar_imports_what_precedes_the_cut_and_reports_the_rest(fx, tmp_path):
     tar = write_icra18_tar(fx.root, tmp_path / "Data_ICRA18.tar")
     cut = tmp_path / "cut.tar"

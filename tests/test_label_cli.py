@@ -169,3 +169,59 @@ def test_example_labels_csv_imports(tmp_path):
         garments = [g["garment_id"] for g in cat.garments()]
         assert len(garments) >= 3
         assert all(len(cat.labels(g, load_schema())) == 11 for g in garments)
+
+
+def _garments(root) -> list[int]:
+    with Catalog.open(root) as cat:
+        return [int(g["garment_id"]) for g in cat.garments()]
+
+
+def test_an_unknown_garment_is_created_only_with_new(tmp_path, capsys):
+    """Issue 18, item 8: `label 777 thickness=1` silently created garment 777."""
+    for g in (1, 2, 3):
+        assert _run(tmp_path, "label", str(g), "season=winter", "--new") == 0
+    capsys.readouterr()
+    assert _run(tmp_path, "label", "777", "thickness=1") == 2
+    err = _one_line_error(capsys)
+    assert "garment 777 is not in the catalog" in err and "ids 1..3" in err and "--new" in err
+    csv = tmp_path / "more.csv"
+    csv.write_text("garment_id,thickness\n2,thin\n778,thin\n779,thick\n")
+    assert _run(tmp_path, "label", "--import", str(csv)) == 2
+    assert "2 garments (778, 779) are not in the catalog" in _one_line_error(capsys)
+    assert _garments(tmp_path) == [1, 2, 3] and _labels(tmp_path, 2) == {"season": 3}
+    assert _run(tmp_path, "label", "777", "thickness=1", "--new") == 0
+    assert _run(tmp_path, "label", "--import", str(csv), "--new") == 0
+    assert _garments(tmp_path) == [1, 2, 3, 777, 778, 779]
+
+
+def test_an_unknown_garment_on_a_terminal_is_a_question(tmp_path):
+    import os
+    import sys
+
+    import pexpect
+
+    assert _run(tmp_path, "label", "1", "season=winter", "--new") == 0
+    clothcli = str(Path(sys.executable).with_name("clothcli"))
+    env = dict(os.environ, TERM="xterm-256color")
+    for answer, code, garments in (("n", 2, [1]), ("y", 0, [1, 7])):
+        child = pexpect.spawn(clothcli, ["--data", str(tmp_path), "label", "7", "thickness=thin"], env=env,
+                              encoding="utf-8", timeout=60, dimensions=(40, 160))
+        child.expect(r"garment 7 is not in the catalog .*create\? \[y/N\]")
+        child.sendline(answer)
+        child.expect(pexpect.EOF)
+        child.close()
+        assert child.exitstatus == code and _garments(tmp_path) == garments
+
+
+def test_a_person_cannot_write_sim_truth(tmp_path, capsys):
+    """`--kind sim_truth` from a person was accepted, printed, and then lost to the person's own label."""
+    assert _run(tmp_path, "label", "42", "thickness=1", "--new") == 0
+    csv = tmp_path / "truth.csv"
+    csv.write_text("garment_id,thickness\n42,thick\n")
+    for argv in (["label", "42", "thickness=2", "--kind", "sim_truth"],
+                 ["label", "--import", str(csv), "--kind", "sim_truth"]):
+        assert _run(tmp_path, *argv) == 2
+        err = _one_line_error(capsys)
+        assert "sim_truth" in err and "simulator" in err and "person or imported" in err
+    with Catalog.open(tmp_path) as cat:
+        assert cat.label_kinds(42) == {"person"} and len(cat.label_history(42)) == 1

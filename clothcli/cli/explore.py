@@ -49,7 +49,7 @@ def register(app: typer.Typer) -> None:
     @app.command("explore", cls=Command)
     def explore_cmd(
         ctx: typer.Context,
-        garment: str = typer.Option(None, "--garment", help="Garment id to explore. [red][required unless "
+        garment: str = typer.Option(None, "--garment", help="Garment id to explore. [dim red]\\[required unless "
                                     "--evaluate][/]"),
         tactile_model: Path = typer.Option(..., "--tactile-model", help="Tactile (or video) model file or folder."),
         depth_model: Path = typer.Option(..., "--depth-model", help="Depth (grip-success) model file or folder."),
