@@ -87,3 +87,18 @@ def test_interactive_review_on_a_terminal_of_0_columns(tmp_path):
     child.expect(pexpect.EOF)
     child.close()
     assert child.exitstatus == 0 and "Traceback" not in (child.before or "")
+
+
+def test_review_set_refuses_a_verdict_on_an_unreadable_recording(tmp_path, capsys):
+    """A verdict records what a person saw in the recording; on a damaged file, all or none: none."""
+    from clothcli.store.catalog import Catalog
+
+    ids = build_dataset(tmp_path, n=3)
+    with Catalog.open(tmp_path) as catalog:
+        damaged = catalog.iteration_path(catalog.iteration(ids[1]))
+    damaged.write_bytes(damaged.read_bytes()[:4000])  # a truncated copy
+    _refused(capsys, tmp_path, ["review", "--set", "valid", str(ids[0]), str(ids[1])], "cannot be read",
+             "g0042-c-test/1", "data check")
+    with Catalog.open(tmp_path) as catalog:
+        assert all(catalog.review_history(i) == [] for i in ids)
+    assert run(["--data", str(tmp_path), "review", "--set", "invalid", str(ids[0]), str(ids[2])]) == 0

@@ -11,7 +11,6 @@ import pytest
 from clothcli.cli.app import run
 from clothcli.learn.checkpoint import load_checkpoint
 from clothcli.learn.datasets import collect_samples
-from clothcli.learn.options import learning_kinds
 from clothcli.learn.train import TrainConfig, split_for
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
@@ -58,6 +57,8 @@ def test_exploring_does_not_change_what_eval_measures(store, capsys):
 
 
 def test_training_learns_from_collect_and_import_sessions_only_unless_included(store):
+    from clothcli.learn.options import learning_kinds
+
     schema = load_schema()
     with Catalog.open(store.root) as catalog:
         samples = collect_samples(catalog, schema, "depth")

@@ -12,7 +12,6 @@ import pytest
 
 import clothcli.collect.dataset as dataset_module
 from clothcli.cli.app import run
-from clothcli.collect.dataset import estimate_dataset, iteration_bytes
 from clothcli.store.catalog import Catalog
 
 CLOTHCLI = str(Path(sys.executable).with_name("clothcli"))
@@ -55,6 +54,8 @@ def test_the_estimate_is_printed_before_starting_and_bounds_what_is_written(tmp_
     estimate_line = next(line for line in out.splitlines() if "iterations to collect" in line)
     assert out.index(estimate_line) < out.index("simulated dataset")  # before the collection's summary
     assert "4 iterations to collect on 2 garments at 160x120" in estimate_line and "free" in estimate_line
+    from clothcli.collect.dataset import estimate_dataset, iteration_bytes
+
     written = sum(p.stat().st_size for p in (root / "recordings").rglob("*.h5"))
     estimated = 4 * iteration_bytes((160, 120))
     assert written <= estimated <= 4 * written  # errs high (it guards the disk), but not absurdly
@@ -75,6 +76,8 @@ def test_a_disk_too_small_is_refused_in_one_line_before_anything_is_written(tmp_
 def test_the_free_space_threshold(tmp_path, capsys, monkeypatch):
     """A mock of the free space only (`free_bytes`): setting a real disk's free space needs a mount, which
     only root may make. The small preset (48 iterations at 320x240) needs about 0.15 GB."""
+    from clothcli.collect.dataset import iteration_bytes
+
     needed = 48 * iteration_bytes((320, 240))
     monkeypatch.setattr(dataset_module, "free_bytes", lambda folder: int(needed * 1.05))  # short of the margin
     root = tmp_path / "d"
