@@ -49,6 +49,7 @@ FRAME_BYTES_PER_PIXEL = 3 * 0.8
 ITERATION_OVERHEAD_BYTES = 0.63e6
 ITERATION_SECONDS = 0.12
 ITERATION_SECONDS_PER_PIXEL = 0.2e-6
+WORKER_START_SECONDS = 3.0  # a spawned worker imports numpy, h5py and the simulator before its first iteration
 FREE_SPACE_MARGIN = 1.1  # refuse unless the free space exceeds the estimate by 10 %
 
 
@@ -79,8 +80,8 @@ def estimate_dataset(root: Path, jobs: list[GarmentJob], tactile_size: tuple[int
     todo = remaining_iterations(root, jobs)
     parallel = max(1, min(n_workers, os.cpu_count() or 1, len(jobs)))
     where = existing_folder(root)
-    return DatasetEstimate(todo, todo * iteration_bytes(tactile_size), todo * iteration_seconds(tactile_size)
-                           / parallel, free_bytes(where), where)
+    seconds = WORKER_START_SECONDS + todo * iteration_seconds(tactile_size) / parallel if todo else 0.0
+    return DatasetEstimate(todo, todo * iteration_bytes(tactile_size), seconds, free_bytes(where), where)
 
 
 def existing_folder(path: Path) -> Path:
