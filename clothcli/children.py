@@ -10,6 +10,7 @@ chance (SIGKILL), so none is left running, re-parented to init.
 
 from __future__ import annotations
 
+import _thread
 import ctypes
 import multiprocessing
 import os
@@ -38,13 +39,21 @@ def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
         else:  # SIG_DFL, or SIG_IGN as a shell leaves it for a background job: SIGTERM still stops
             raise KeyboardInterrupt
 
+    active = [True]
+
     def redeliver(unraisable) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
         """An interrupt raised where Python ignores exceptions (an at-fork hook, e.g. while a DataLoader forks
-        its workers) would be lost: the command would run on. Send the signal again, a moment later from
-        another thread, so that it is handled outside this hook."""
+        its workers) would be lost: the command would run on. Deliver it again a moment later, from another
+        thread, so that it is handled outside this hook; only while the command runs (interrupt_main calls
+        the Python handler, never the default action, so it cannot kill an interpreter that is exiting)."""
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
             sig = received[-1] if received else signal.SIGINT
-            threading.Timer(0.1, os.kill, (os.getpid(), sig)).start()
+
+            def again() -> None:
+                if active[0]:
+                    _thread.interrupt_main(sig)
+
+            threading.Timer(0.1, again).start()
             return
         previous_hook(unraisable)
 
@@ -53,6 +62,7 @@ def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
     try:
         yield
     finally:
+        active[0] = False
         sys.unraisablehook = previous_hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -73,7 +73,8 @@ def test_sim_dataset_stops_its_workers_and_can_be_completed(tmp_path, sig):
     assert proc.returncode == 128 + sig, log
     assert len(children) >= 3  # two workers and the resource tracker
     _no_child_survives(children)
-    assert "run the same command again" in log
+    log = (tmp_path / "out.log").read_text()  # the resource tracker writes here until it ends
+    assert "run the same command again" in log and "leaked" not in log
     with Catalog.open(root) as catalog:
         done = len(catalog.iterations())
         assert 0 < done < 24 and all(s["status"] != "running" for s in catalog.sessions())

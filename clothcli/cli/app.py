@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import typer
 from rich.markup import escape
 
 from clothcli import __version__
-from clothcli.children import stop_signals_as_interrupt
+from clothcli.children import STOP_SIGNALS, stop_signals_as_interrupt
 from clothcli.cli import collect, data, explore, label, learn, review, rig, sim
 from clothcli.cli.common import AppState, Group, err_console
 from clothcli.errors import ClothError
@@ -53,8 +54,11 @@ def run(argv: list[str] | None = None) -> int:
     """Run the CLI and return its exit code; ClothError becomes one line on stderr. SIGTERM and SIGHUP stop
     a command the way Ctrl-C does (exit 128 + the signal's number)."""
     received: list[int] = []
-    with stop_signals_as_interrupt(received):
-        code = _run(argv)
+    try:
+        with stop_signals_as_interrupt(received):
+            code = _run(argv)
+    except KeyboardInterrupt:  # a second signal while the command was already ending
+        code = 130
     if received and code == 130:
         return 128 + int(received[0])
     return code
@@ -108,4 +112,7 @@ def _click_exception() -> type:
 
 
 def main() -> None:
-    sys.exit(run())
+    code = run()
+    for sig in (signal.SIGINT, *STOP_SIGNALS):  # the command is over: a late signal does not change how it ended
+        signal.signal(sig, signal.SIG_IGN)
+    sys.exit(code)
