@@ -1,7 +1,7 @@
 """Run several clothcli commands in this one process and print their exit codes and output as JSON.
 
 Used by test_read_only_store.py inside a private read-only mount (one mount namespace for all commands).
-argv[1]: {"root": DATA, "commands": [[...], ...]}.
+argv[1]: {"root": DATA, "commands": [[...], ...], "results": FILE} (FILE outside the read-only store).
 """
 
 from __future__ import annotations
@@ -27,4 +27,5 @@ for argv in spec["commands"]:
         except BaseException as exc:  # noqa: BLE001 - a traceback is a finding, reported as such
             code, err = -1, io.StringIO(f"{type(exc).__name__}: {exc}")
     results.append({"code": code, "out": out.getvalue(), "err": err.getvalue()})
-print("RESULTS" + json.dumps(results))
+with open(spec["results"], "w") as fh:
+    json.dump(results, fh)

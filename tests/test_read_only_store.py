@@ -34,7 +34,8 @@ def _digest(root: Path) -> dict[str, str]:
 
 def _run_read_only(root: Path, commands: list[list[str]]) -> list[dict]:
     """Run each clothcli argv against `root` made read-only; [{code, out, err}] per command."""
-    spec = json.dumps({"root": str(root), "commands": commands})
+    results = root.parent / "ro_results.json"
+    spec = json.dumps({"root": str(root), "commands": commands, "results": str(results)})
     python = [sys.executable, str(RUNNER), spec]
     if os.geteuid() != 0:
         modes = {p: p.stat().st_mode for p in [root, *root.rglob("*")]}
@@ -51,10 +52,10 @@ def _run_read_only(root: Path, commands: list[list[str]]) -> list[dict]:
         mount = 'mount --bind -o ro "$0" "$0" && exec "$@"'
         proc = subprocess.run(["unshare", "-rm", "sh", "-c", mount, str(root), *python], capture_output=True,
                               text=True, timeout=300)
-        if proc.returncode != 0 and "RESULTS" not in proc.stdout:
+        if proc.returncode != 0 and not results.exists():
             pytest.skip(f"root, and no private read-only mount is allowed here: {proc.stderr.strip()}")
-    assert "RESULTS" in proc.stdout, proc.stdout + proc.stderr
-    return json.loads(proc.stdout.split("RESULTS", 1)[1])
+    assert proc.returncode == 0 and results.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads(results.read_text())
 
 
 @pytest.fixture
