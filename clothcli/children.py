@@ -10,7 +10,6 @@ chance (SIGKILL), so none is left running, re-parented to init.
 
 from __future__ import annotations
 
-import _thread
 import ctypes
 import multiprocessing
 import os
@@ -39,19 +38,20 @@ def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
         else:  # SIG_DFL, or SIG_IGN as a shell leaves it for a background job: SIGTERM still stops
             raise KeyboardInterrupt
 
-    active = [True]
+    active, lock, main_id = [True], threading.Lock(), threading.main_thread().ident
 
     def redeliver(unraisable) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
         """An interrupt raised where Python ignores exceptions (an at-fork hook, e.g. while a DataLoader forks
-        its workers) would be lost: the command would run on. Deliver it again a moment later, from another
-        thread, so that it is handled outside this hook; only while the command runs (interrupt_main calls
-        the Python handler, never the default action, so it cannot kill an interpreter that is exiting)."""
+        its workers) would be lost: the command would run on. Send the signal again a moment later, from
+        another thread to the main thread (so a sleep or a wait there is interrupted), to be handled outside
+        this hook; only while the handlers above are installed (under the lock that ends that time)."""
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
             sig = received[-1] if received else signal.SIGINT
 
             def again() -> None:
-                if active[0]:
-                    _thread.interrupt_main(sig)
+                with lock:
+                    if active[0]:
+                        signal.pthread_kill(main_id, sig)
 
             threading.Timer(0.1, again).start()
             return
@@ -62,7 +62,8 @@ def stop_signals_as_interrupt(received: list[int]) -> Iterator[None]:
     try:
         yield
     finally:
-        active[0] = False
+        with lock:
+            active[0] = False
         sys.unraisablehook = previous_hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)

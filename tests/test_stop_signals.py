@@ -9,6 +9,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -137,5 +138,7 @@ def test_a_signal_that_lands_where_python_ignores_exceptions_is_delivered_again(
         "    print('ran on')\n"
         "except KeyboardInterrupt:\n"
         "    print('stopped by', received[0])\n")
+    started = time.monotonic()
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == f"stopped by {int(signal.SIGTERM)}", proc.stdout + proc.stderr
+    assert time.monotonic() - started < 15  # during the 20 s sleep, not after it
