@@ -41,9 +41,9 @@ def test_collect_five_iterations_on_a_fresh_setup(tmp_path, capsys):
     capsys.readouterr()
     assert run(["--data", str(tmp_path), "data", "info"]) == 0
     out = capsys.readouterr().out
-    # garment 42: simulated, 1 session, 5 iterations, then valid / invalid / unreviewed / usable
+    # garment 42: simulated, 1 session (1 collect), 5 iterations, then valid / invalid / unreviewed / usable
     usable = sum(r.contact for r in rows)
-    assert re.search(rf"^\s*42\s+sim\s+1\s+5\s+0\s+0\s+5\s+{usable}\s", out, re.M), out
+    assert re.search(rf"^\s*42\s+sim\s+1 \(c1\)\s+5\s+0\s+0\s+5\s+{usable}\s", out, re.M), out
 
 
 def test_stop_request_then_resume_gives_the_uninterrupted_session(tmp_path):
