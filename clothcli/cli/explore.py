@@ -71,6 +71,8 @@ def register(app: typer.Typer) -> None:
                                      "compare contact rates."),
         json_out: Path = typer.Option(None, "--json-out", dir_okay=False, help="--evaluate: write JSON here."),
         markdown: Path = typer.Option(None, "--markdown", dir_okay=False, help="--evaluate: write Markdown here."),
+        threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
+                                    "all cores)."),
     ) -> None:
         """Explore a garment closed-loop: the depth network picks the grip, the tactile network predicts, and
         the robot re-tries while the washing method's top probability stays below --threshold."""
@@ -94,17 +96,20 @@ def register(app: typer.Typer) -> None:
             raise ClothError(f"--rig {rig}: no such rig file")
         check_seed(seed)
         garment_id = None if evaluate else parse_garment_id(garment)
+        from clothcli.learn.threads import thread_count, torch_threads
+
         schema = load_schema()
         models = load_models(tactile_model, depth_model, schema)
         catalog = open_catalog(ctx)
         try:
             ids = resolve_garments(catalog, garments, models.tactile.path, schema) if evaluate else [garment_id]
             _check_models_dataset(catalog, models, ids, state(ctx).data_explicit)
-            if evaluate:
-                _evaluate(catalog, models, settings, ids, repeats, 0 if seed is None else seed, compare,
-                          as_json, json_out, markdown, schema)
-            else:
-                _explore_one(catalog, models, settings, garment_id, seed, as_json, schema)
+            with torch_threads(thread_count(0, threads)):
+                if evaluate:
+                    _evaluate(catalog, models, settings, ids, repeats, 0 if seed is None else seed, compare,
+                              as_json, json_out, markdown, schema)
+                else:
+                    _explore_one(catalog, models, settings, garment_id, seed, as_json, schema)
         finally:
             catalog.close()
 

@@ -13,11 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from torch.utils.data import DataLoader
 
 from clothcli.learn import ddp
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.datasets import CONTACT_INDEX_FILE, ContactIndex, collect_samples, make_dataset, worker_init
+from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
 from clothcli.learn.options import learning_kinds
 from clothcli.learn.provenance import check_model_dataset
@@ -55,6 +54,7 @@ class ModelEval:
     names: dict[str, str]
     scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
     grip: dict[str, GripScore] = field(default_factory=dict)
+    unreadable: list[tuple[str, str]] = field(default_factory=list)  # recordings skipped (path, why)
     kinds: list[str] = field(default_factory=list)  # session kinds measured on (collect, import[, explore])
     dataset_note: str = ""  # set where the model is measured on another dataset than its own (--data)
 
@@ -88,10 +88,12 @@ def grip_score(probs: np.ndarray, targets: np.ndarray) -> GripScore:
 
 
 def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: int = 0, device: str = "cpu",
-                   batch: int = 32, progress=None, include: tuple[str, ...] = (), explicit_data: bool = True
-                   ) -> ModelEval:
+                   batch: int = 32, progress=None, use_cache: bool = True, strict: bool = False,
+                   include: tuple[str, ...] = (), explicit_data: bool = True) -> ModelEval:
     """Table II of one model on the store at `root`, on its split's seen and unseen garments. A store other
-    than the model's own is refused unless `explicit_data` (the user named it) and its garments are there."""
+    than the model's own is refused unless `explicit_data` (the user named it) and its garments are there.
+    Unreadable recordings are skipped and listed in `unreadable` (`strict`: refused). Torch's threads are the
+    caller's to set (`learn.threads`)."""
     path = resolve_model_path(model_path)
     doc = load_checkpoint(path)
     check_schema(doc, schema, path)
@@ -104,10 +106,11 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
     model.to(torch_device)
     network, keys, sizes = doc["network"], list(doc["head_keys"]), list(doc["head_sizes"])
     parts = partition(samples, Split.from_dict(doc["split"]))
-    contact = None
-    if network != "depth":
-        contact = ContactIndex(path.parent / CONTACT_INDEX_FILE)
-        contact.ensure(root, [s.path for s in parts["val"] + parts["test"]], workers, progress)
+    input_hw = tuple(doc["input_hw"])
+    prepared = prepare_samples(root, network, parts["val"] + parts["test"], input_hw, use_cache, max(workers, 1),
+                               progress, strict)
+    readable = {s.path for s in prepared.samples}
+    parts = {role: [s for s in part if role == "train" or s.path in readable] for role, part in parts.items()}
     if network == "depth":
         chance, names = {keys[0]: 0.5}, {keys[0]: "Grip success"}
     else:
@@ -115,10 +118,10 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
         names = {p.key: p.name for p in schema.properties}
     result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
                        int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {},
-                       kinds=list(kinds), dataset_note=note)
+                       unreadable=prepared.unreadable, kinds=list(kinds), dataset_note=note)
     for set_name, role in SETS.items():
-        dataset = make_dataset(network, root, parts[role], contact, tuple(doc["input_hw"]), False, 0)
-        loader = DataLoader(dataset, batch_size=batch, num_workers=workers, worker_init_fn=worker_init)
+        dataset = make_dataset(network, root, parts[role], prepared.cache, input_hw, False, 0)
+        loader = make_loader(dataset, batch, workers if not use_cache else 0, pin_memory=torch_device.type == "cuda")
         probs, targets = predict(model, loader, torch_device, keys)
         result.scores[set_name] = score_all(probs, targets, keys, sizes)
         if network == "depth":

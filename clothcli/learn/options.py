@@ -6,6 +6,7 @@ PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")
 COMBINE_METHODS = ("product", "mean")
+SPLIT_MODES = ("random", "icra18")
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them
 
 

@@ -244,3 +244,11 @@ def judge_contact(frames: np.ndarray, background: np.ndarray, downscale: int | N
     # latest frame among the (near-)maximal ones: the force keeps rising until the gripper stops
     index = int(np.flatnonzero(scores >= best - 1e-6)[-1])
     return ContactVerdict(best >= area_threshold, best, index, scores)
+
+
+def stored_verdict(verdict: ContactVerdict | None) -> dict:
+    """The per-frame measure a recording stores (IterationRecord fields), so training never re-scans it."""
+    if verdict is None:
+        return {}
+    return {"frame_scores": np.asarray(verdict.frame_scores, np.float32), "verdict_version": VERDICT_VERSION,
+            "max_contact_index": int(verdict.max_contact_index)}
