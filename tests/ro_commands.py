@@ -14,10 +14,11 @@ import sys
 
 os.environ["COLUMNS"] = "200"
 os.environ.pop("CLOTHCLI_DATA", None)
+spec = json.loads(sys.argv[1])
+os.environ["XDG_CACHE_HOME"] = spec["cache_home"]  # a read-only store's decoded cache goes here
 
 from clothcli.cli.app import run  # noqa: E402 - after the environment is set
 
-spec = json.loads(sys.argv[1])
 results = []
 for argv in spec["commands"]:
     out, err = io.StringIO(), io.StringIO()

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from datasets import small_dataset
 
+from clothcli.cli.app import run
 from clothcli.schema import load_schema
 from clothcli.store.catalog import CATALOG_FILENAME, Catalog
 
@@ -35,7 +36,8 @@ def _digest(root: Path) -> dict[str, str]:
 def _run_read_only(root: Path, commands: list[list[str]]) -> list[dict]:
     """Run each clothcli argv against `root` made read-only; [{code, out, err}] per command."""
     results = root.parent / "ro_results.json"
-    spec = json.dumps({"root": str(root), "commands": commands, "results": str(results)})
+    spec = json.dumps({"root": str(root), "commands": commands, "results": str(results),
+                       "cache_home": str(root.parent / "xdg-cache")})
     python = [sys.executable, str(RUNNER), spec]
     if os.geteuid() != 0:
         modes = {p: p.stat().st_mode for p in [root, *root.rglob("*")]}
@@ -66,6 +68,9 @@ def archived(tmp_path):
     with Catalog.open(root) as catalog:
         catalog.set_labels(42, {k: 0 for k in schema.keys()}, schema)
         ids = [r.id for r in catalog.iterations()]
+    model = root.parent / "depth-model"  # a model trained before the store was archived
+    assert run(["--data", str(root), "train", "depth", "--epochs", "1", "--workers", "0", "--batch", "4",
+                "--device", "cpu", "--out", str(model)]) == 0
     assert not (root / f"{CATALOG_FILENAME}-wal").exists()  # closed cleanly: an archive has no WAL left
     return root, ids
 
@@ -80,7 +85,8 @@ def test_reading_commands_browse_a_read_only_store(archived, tmp_path):
                 ["label", "--show", "42"], ["label", "--history", "42"],
                 ["label", "--export", str(out / "labels.csv")], ["data", "check"],
                 ["show", str(ids[0]), "--out", str(out / "sheet.png"), "--no-images"],
-                ["review", "--export", str(out / "sheets"), "--session", "g0043-c-test"]]
+                ["review", "--export", str(out / "sheets"), "--session", "g0043-c-test"],
+                ["eval", str(root.parent / "depth-model"), "--workers", "0", "--json", str(out / "t2.json")]]
     results = _run_read_only(root, commands)
     for argv, r in zip(commands, results, strict=True):
         assert r["code"] == 0, (argv, r["err"])
@@ -88,6 +94,7 @@ def test_reading_commands_browse_a_read_only_store(archived, tmp_path):
     assert "42" in info and "43" in info and "5 file(s)" in results[7]["out"]
     assert "thickness" in results[4]["out"] and (out / "labels.csv").read_text().startswith("garment_id")
     assert (out / "sheet.png").is_file() and len(list((out / "sheets").glob("*.png"))) == 2
+    assert json.loads((out / "t2.json").read_text())[0]["network"] == "depth"  # its cache went elsewhere
     assert _digest(root) == before
 
 

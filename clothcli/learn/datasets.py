@@ -175,7 +175,8 @@ class _Augmented(Dataset):
 
     def __init__(self, samples: list[Sample], train: bool, seed: int):
         self.samples, self.train, self.seed = samples, train, seed
-        self.targets = torch.tensor([s.targets for s in samples], dtype=torch.long).reshape(len(samples), -1)
+        heads = len(samples[0].targets) if samples else 0  # an empty set (no validation split on a tiny store)
+        self.targets = torch.tensor([s.targets for s in samples], dtype=torch.long).reshape(len(samples), heads)
         self.set_epoch(0)
 
     def set_epoch(self, epoch: int) -> None:
