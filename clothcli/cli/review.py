@@ -11,7 +11,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root, err_console, open_catalog, parse_garment_id
+from clothcli.cli.common import Command, console, data_root, err_console, open_catalog, parse_garment_id
 from clothcli.errors import ClothError
 from clothcli.review import selection, verdicts
 from clothcli.store.catalog import CATALOG_FILENAME, Catalog
@@ -43,7 +43,7 @@ def _counts_table(title: str, counts: dict[str, int]) -> Table:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("review")
+    @app.command("review", cls=Command)
     def review_cmd(
         ctx: typer.Context,
         iterations: list[str] = typer.Argument(None, metavar="[ITER]...",
@@ -81,10 +81,11 @@ def register(app: typer.Typer) -> None:
         if jobs is not None and mode not in ("--web", "--export"):
             raise ClothError("--jobs applies to --web and --export")
         garment_id = parse_garment_id(garment) if garment is not None else None
-        with open_catalog(ctx, create=False) as catalog:
+        with open_catalog(ctx, create=False, readonly=None if mode == "--export" else False) as catalog:
             if mode == "--set":
                 verdict = verdicts.check_verdict(set_verdict)
                 rows = selection.resolve_refs(catalog, list(iterations or []))
+                _refuse_unreadable(catalog, rows)
                 verdicts.set_verdicts(catalog, rows, verdict, author=author, note=note)
                 console.print(f"recorded {verdict} for {len(rows)} iteration(s)")
                 return
@@ -104,7 +105,7 @@ def register(app: typer.Typer) -> None:
             else:
                 _interactive(catalog, rows, author, images)
 
-    @app.command("show")
+    @app.command("show", cls=Command)
     def show_cmd(
         ctx: typer.Context,
         iteration: str = typer.Argument(..., metavar="ITER", help="An id, SESSION/INDEX, or a .h5 path."),
@@ -129,7 +130,7 @@ def register(app: typer.Typer) -> None:
         if rerun:
             _show_rerun(root, iteration, rrd_file)
             return
-        catalog = Catalog.open(root, create=False) if (root / CATALOG_FILENAME).exists() else None
+        catalog = Catalog.open(root, create=False, readonly=None) if (root / CATALOG_FILENAME).exists() else None
         try:
             insp = inspect_ref(catalog, iteration)
         finally:
@@ -146,6 +147,22 @@ def register(app: typer.Typer) -> None:
             table.add_row(key, value)
         console.print(table)
         show_image(console, path, terminal_can_show_images(console) if images is None else images, "contact sheet")
+
+
+def _refuse_unreadable(catalog: Catalog, rows: list) -> None:
+    """A verdict says what a person saw in the recording: none is recorded on a file that cannot be read."""
+    from clothcli.errors import RecordingError
+    from clothcli.store.recording import verify_frames
+
+    bad = []
+    for row in rows:
+        try:
+            verify_frames(catalog.iteration_path(row))
+        except RecordingError as exc:
+            bad.append(f"{row.ref} ({str(exc).removeprefix(str(catalog.iteration_path(row)) + ': ')})")
+    if bad:
+        raise ClothError(f"{len(bad)} recording(s) cannot be read, so no verdict was recorded: {bad[0]}"
+                         f"{f' and {len(bad) - 1} more' if len(bad) > 1 else ''}; `clothcli data check` lists them")
 
 
 def _cores() -> int:
@@ -200,7 +217,7 @@ def _show_rerun(root: Path, ref: str, out: Path | None) -> None:
     rerun_log.require_rerun()
     if out is not None and out.suffix.lower() != ".rrd":
         raise ClothError(f"--rerun {out}: a rerun recording is a .rrd file; name one")
-    catalog = Catalog.open(root, create=False) if (root / CATALOG_FILENAME).exists() else None
+    catalog = Catalog.open(root, create=False, readonly=None) if (root / CATALOG_FILENAME).exists() else None
     try:
         session = catalog.session(ref) if catalog is not None and "/" not in ref and not ref.isdigit() else None
         if session is not None:
