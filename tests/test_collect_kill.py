@@ -23,7 +23,7 @@ CLI = str(Path(sys.executable).with_name("clothcli"))
 PLANNED = 14
 
 
-def _check_intact(root: Path) -> tuple[str | None, int]:
+def _check_intact(root: Path, after_resume: bool = False) -> tuple[str | None, int]:
     """(session id, iterations indexed) after a kill, asserting that everything stored is whole."""
     with Catalog.open(root) as catalog:
         sessions = catalog.sessions(42)
@@ -38,8 +38,13 @@ def _check_intact(root: Path) -> tuple[str | None, int]:
             rec = read_iteration(path)
             assert (rec.session_id, rec.iteration_index, rec.outcome) == (session_id, row.iteration_index, row.outcome)
             assert frame_count(path) == row.n_frames == rec.n_frames
-        finals = [p for p in catalog.root.rglob("iter_*.h5") if not is_partial(p)]
-        assert len(finals) == len(rows)  # every finished file has its row
+        finals = {p.name for p in catalog.root.rglob("iter_*.h5") if not is_partial(p)}
+        indexed = {catalog.iteration_path(r).name for r in rows}
+        assert indexed <= finals  # never a row without its file
+        # A kill between the rename and the COMMIT leaves the one documented crash state: the next
+        # iteration's finished file without its row (`--resume` indexes it). Nothing else may be unindexed.
+        allowed = set() if after_resume else {f"iter_{len(rows):04d}.h5"}
+        assert finals - indexed <= allowed, sorted(finals - indexed)
     return session_id, len(rows)
 
 
@@ -86,7 +91,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
             break
     assert kills_after_progress >= 3  # the kills fell mid-session, between and inside iterations
     assert run(["--data", str(root), "collect", "--garment", "42", "--resume", session_id]) == 0
-    assert _check_intact(root) == (session_id, PLANNED)
+    assert _check_intact(root, after_resume=True) == (session_id, PLANNED)
     with Catalog.open(root) as catalog:
         assert catalog.session(session_id)["status"] == "finished"
         assert not [p for p in catalog.root.rglob("*") if is_partial(p)]  # resume cleared dead writers' temps

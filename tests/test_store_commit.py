@@ -277,8 +277,8 @@ def _durable_writes(monkeypatch) -> list[tuple[str, str]]:
 
 
 def _writers(tmp_path: Path):
+    from clothcli.learn.cache import CacheSpec, FrameCache
     from clothcli.learn.checkpoint import save_checkpoint
-    from clothcli.learn.datasets import ContactIndex
     from clothcli.learn.splits import Split
     from clothcli.schema import load_schema
     from clothcli.store.labels_csv import export_labels_csv
@@ -288,24 +288,22 @@ def _writers(tmp_path: Path):
             cat.ensure_garment(1, source="real")
             export_labels_csv(cat, load_schema(), tmp_path / "labels.csv")
 
-    def contact_index():
-        index = ContactIndex(tmp_path / "contact_index.json")
-        index.entries = {"a.h5": [3, 9]}
-        index.save()
+    def cache_index():
+        FrameCache(tmp_path, CacheSpec.for_network("tactile", (64, 80)))._save()
 
     return {
         "recording": lambda: write_iteration(tmp_path / "iter_0000.h5", make_record(n_frames=3)),
         "checkpoint": lambda: save_checkpoint(tmp_path / "model.pt", {"network": "depth"}),
         "labels_csv": labels,
         "split": lambda: Split("random", 0, [1], [2], []).save(tmp_path / "split.json"),
-        "contact_index": contact_index,
+        "cache_index": cache_index,
     }
 
 
-@pytest.mark.parametrize("writer", ["recording", "checkpoint", "labels_csv", "split", "contact_index"])
+@pytest.mark.parametrize("writer", ["recording", "checkpoint", "labels_csv", "split", "cache_index"])
 def test_every_atomic_writer_uses_the_durable_protocol(tmp_path, monkeypatch, writer):
     target = {"recording": "iter_0000.h5", "checkpoint": "model.pt", "labels_csv": "labels.csv",
-              "split": "split.json", "contact_index": "contact_index.json"}[writer]
+              "split": "split.json", "cache_index": "index.json"}[writer]
     fn = _writers(tmp_path)[writer]
     events = _durable_writes(monkeypatch)
     fn()

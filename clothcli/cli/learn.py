@@ -6,16 +6,28 @@ import json
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from clothcli.cli.common import console, data_root
+from clothcli.cli.common import Command, check_seed, console, data_root, err_console, state
 from clothcli.errors import ClothError
-from clothcli.learn.options import ARCH_NAMES, COMBINE_METHODS, DEFAULT_ARCH, GRIP_CLASSES, PAPER_ARCH, SPLIT_MODES
+from clothcli.learn.options import (
+    ARCH_NAMES,
+    COMBINE_METHODS,
+    DEFAULT_ARCH,
+    GRIP_CLASSES,
+    INCLUDE_KINDS,
+    PAPER_ARCH,
+    SPLIT_MODES,
+)
 from clothcli.schema import load_schema
+
+INCLUDE_HELP = (f"Also use iterations of these session kinds ({' | '.join(INCLUDE_KINDS)}; repeatable). Default: "
+                "collect and import sessions only, not the robot's own explore trials.")
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("train")
+    @app.command("train", cls=Command)
     def train_cmd(
         ctx: typer.Context,
         network: str = typer.Argument(..., help="tactile (one image) | video (9 frames + LSTM) | depth (grip)"),
@@ -44,16 +56,19 @@ def register(app: typer.Typer) -> None:
                                   "dataset's own train/test garments)"),
         split_file: Path | None = typer.Option(None, "--split-file", dir_okay=False,
                                                help="Fix the split from a split.json (e.g. another model's)."),
+        include: list[str] = typer.Option(None, "--include", metavar="explore",
+                                          help=INCLUDE_HELP),
     ) -> None:
         """Train a network on the store; `torchrun --nproc_per_node N .venv/bin/clothcli train ...` runs DDP."""
         from clothcli.learn.ddp import env_from_torchrun
         from clothcli.learn.train import TrainConfig, train
 
+        check_seed(seed)
         config = TrainConfig(network=network, arch=arch, epochs=epochs, batch=batch, lr=lr, seed=seed,
                              workers=workers, device=device, split=split,
                              split_file=str(split_file) if split_file else None,
                              pretrained=str(pretrained) if pretrained else None, threads=threads, cache=cache,
-                             strict=strict, amp=amp)
+                             strict=strict, amp=amp, include=list(include or []))
         root = data_root(ctx)
         out_dir = out or (root / "models" / network)
         result = train(root, out_dir, config, resume=resume, console=console)
@@ -73,7 +88,7 @@ def register(app: typer.Typer) -> None:
         console.print(table)
         console.print(f"model: {result.checkpoint}  (metrics: {result.checkpoint.parent / 'metrics.csv'})")
 
-    @app.command("eval")
+    @app.command("eval", cls=Command)
     def eval_cmd(
         ctx: typer.Context,
         models: list[Path] = typer.Argument(..., help="Model files or training folders (e.g. image and video)."),
@@ -83,13 +98,17 @@ def register(app: typer.Typer) -> None:
         confusion: bool = typer.Option(False, "--confusion", help="Print the confusion matrices (unseen)."),
         workers: int = typer.Option(2, "--workers", help="Processes that build the cache (or read recordings "
                                     "with --no-cache)."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N | auto"),
+        device: str = typer.Option("auto", "--device", help="cpu | cuda | cuda:N | auto"),
         threads: int = typer.Option(None, "--threads", help="Torch threads (default: $OMP_NUM_THREADS, else "
                                     "cores - workers, at least 1)."),
         cache: bool = typer.Option(True, "--cache/--no-cache", help="Use the decoded cache (DATA/cache)."),
         strict: bool = typer.Option(False, "--strict", help="Stop on an unreadable recording instead of skipping it."),
+        include: list[str] = typer.Option(None, "--include", metavar="explore", help=INCLUDE_HELP),
     ) -> None:
-        """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II)."""
+        """Per-property accuracy on seen and unseen garments beside chance (the paper's Table II).
+
+        Measured on the store the model was trained on; another store only with --data and its garments there.
+        """
         from rich.progress import Progress
 
         from clothcli.learn.evaluate import evaluate_model, grip_rows, table_rows, to_json, to_markdown, to_png
@@ -97,10 +116,20 @@ def register(app: typer.Typer) -> None:
         from clothcli.learn.train import report_unreadable
 
         schema = load_schema()
+        explicit = state(ctx).data_explicit
+        evals = []
         with torch_threads(thread_count(0 if cache else workers, threads)), \
                 Progress(console=console, transient=True) as bar:
-            evals = [evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar, use_cache=cache,
-                                    strict=strict) for m in models]
+            for m in models:
+                e = evaluate_model(m, data_root(ctx), schema, workers, device, progress=bar, use_cache=cache,
+                                   strict=strict, include=tuple(include or ()), explicit_data=explicit)
+                if not e.measured:
+                    raise ClothError(f"{m}: nothing to measure in {data_root(ctx)}: no iteration of its seen or "
+                                     f"unseen garments ({e.counts['train']} train / 0 seen / 0 unseen)")
+                if e.dataset_note:
+                    err_console.print(f"[yellow]warning:[/] {escape(e.dataset_note)}", highlight=False,
+                                      soft_wrap=True)
+                evals.append(e)
         for e in evals:
             report_unreadable(console, e.unreadable)
         for header, rows in (table_rows(evals), grip_rows(evals)):
@@ -124,12 +153,13 @@ def register(app: typer.Typer) -> None:
         if png is not None:
             to_png(evals, png)
 
-    @app.command("infer")
+    @app.command("infer", cls=Command)
     def infer_cmd(
         ctx: typer.Context,
         recordings: list[Path] = typer.Argument(..., help="Iteration files (.h5), session folders, GelSight "
                                                 "videos (.mp4/.avi)."),
-        model: Path = typer.Option(..., "--model", help="A model file or a training folder."),
+        model: Path = typer.Option(None, "--model", help="A model file or a training folder (default: the "
+                                   "dataset's tactile model, where DATA/models holds exactly one)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
         background: Path | None = typer.Option(None, "--background", dir_okay=False,
                                                help="The sensor's no-contact image for a video file "
@@ -144,8 +174,8 @@ def register(app: typer.Typer) -> None:
 
         if method not in COMBINE_METHODS:
             raise ClothError(f"--combine {method!r}: choose one of {', '.join(COMBINE_METHODS)}")
-        loaded = load_model(model, load_schema())
         root = data_root(ctx)
+        loaded = load_model(model if model is not None else default_tactile_model(root), load_schema())
         with torch_threads(thread_count(0, threads)):
             results = [infer_path(loaded, _locate(p, root), background, method) for p in recordings]
         if as_json:
@@ -160,6 +190,20 @@ def register(app: typer.Typer) -> None:
             if r.combined is not None:
                 console.print(_prediction_table(r.combined, f"combined ({method}, {r.combined.combined_from} "
                                                 "iterations)"))
+
+
+def default_tactile_model(root: Path) -> Path:
+    """The one tactile (image or video) model under DATA/models; none or several: one line saying so."""
+    from clothcli.learn.checkpoint import CHECKPOINT_FILE, model_network
+
+    models_dir = root / "models"
+    found = sorted(p for p in models_dir.glob(f"*/{CHECKPOINT_FILE}") if model_network(p) in ("tactile", "video"))
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        raise ClothError(f"no tactile model in {models_dir}; train one (`clothcli train tactile`) or pass --model")
+    names = ", ".join(str(p.parent) for p in found)
+    raise ClothError(f"{len(found)} tactile models in {models_dir} ({names}); choose one with --model")
 
 
 def _locate(path: Path, root: Path) -> Path:

@@ -29,7 +29,7 @@ from clothcli.learn.models import DEPTH_HEAD
 from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, resize_to
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
-from clothcli.store.catalog import Catalog
+from clothcli.store.catalog import LEARNING_KINDS, Catalog
 from clothcli.store.recording import RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
@@ -51,14 +51,16 @@ def head_sizes(network: str, schema: Schema) -> dict[str, int]:
     return {p.key: p.n_classes for p in schema.properties}
 
 
-def collect_samples(catalog: Catalog, schema: Schema, network: str) -> list[Sample]:
+def collect_samples(catalog: Catalog, schema: Schema, network: str,
+                    kinds: tuple[str, ...] = LEARNING_KINDS) -> list[Sample]:
     """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target.
+    Only iterations of sessions of `kinds` (default: collect and import, not explore; see options.learning_kinds).
 
     Ordered by path, not by catalog row: a dataset collected by parallel processes (rows in whichever
     order they committed) gives the same samples in the same order, hence the same training run."""
     labels_of: dict[int, dict[str, int]] = {}
     out: list[Sample] = []
-    for row in sorted(catalog.iterations(), key=lambda r: r.path):
+    for row in sorted(catalog.iterations(kinds=kinds), key=lambda r: r.path):
         ok = row.effective_valid
         if network == "depth":
             targets: tuple[int, ...] = (int(ok),)
@@ -173,7 +175,8 @@ class _Augmented(Dataset):
 
     def __init__(self, samples: list[Sample], train: bool, seed: int):
         self.samples, self.train, self.seed = samples, train, seed
-        self.targets = torch.tensor([s.targets for s in samples], dtype=torch.long).reshape(len(samples), -1)
+        heads = len(samples[0].targets) if samples else 0  # an empty set (no validation split on a tiny store)
+        self.targets = torch.tensor([s.targets for s in samples], dtype=torch.long).reshape(len(samples), heads)
         self.set_epoch(0)
 
     def set_epoch(self, epoch: int) -> None:

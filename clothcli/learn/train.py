@@ -51,11 +51,12 @@ from clothcli.learn.datasets import (
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
+from clothcli.learn.options import learning_kinds
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
 from clothcli.store import durable
-from clothcli.store.catalog import Catalog, utc_now
+from clothcli.store.catalog import Catalog, folder_writable, utc_now
 
 METRICS_FILE = "metrics.csv"
 SPLIT_FILE = "split.json"
@@ -82,8 +83,10 @@ class TrainConfig:
     cache: bool = True  # read epochs from the decoded cache (False: straight from the recordings)
     strict: bool = False  # refuse to train when a recording is unreadable (default: skip it, with a warning)
     amp: bool | None = None  # bf16 autocast; None: on for CUDA, off for CPU
+    include: list[str] = field(default_factory=list)  # session kinds beyond collect/import (`--include explore`)
 
     def check(self) -> None:
+        learning_kinds(self.include)
         if self.network not in NETWORKS:
             raise ClothError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
         arch_spec(self.arch)
@@ -119,7 +122,7 @@ def split_for(catalog: Catalog, schema: Schema, config: TrainConfig) -> Split:
         check_split_garments(split, [g["garment_id"] for g in catalog.garments()],
                              f"--split-file {config.split_file}")
         return split
-    rows = sorted(catalog.iterations(), key=lambda r: r.path)  # not row order: parallel collection varies it
+    rows = sorted(catalog.iterations(kinds=learning_kinds(config.include)), key=lambda r: r.path)  # not row order
     splits = {int(g["garment_id"]): g.get("split") for g in catalog.garments()}
     return make_split(garment_strata(catalog, schema), [(r.garment_id, r.path, r.effective_valid) for r in rows],
                       config.seed, config.split, splits)
@@ -203,6 +206,8 @@ def train(root: Path, out_dir: Path, config: TrainConfig, resume: bool = False, 
     """Train `config.network` on the store at `root`; write the model and its log into `out_dir`."""
     started = time.perf_counter()
     config.check()
+    if not folder_writable(out_dir):
+        raise ClothError(f"cannot write the model to {out_dir}: the folder is read-only; pass --out DIR")
     env = ddp.env_from_torchrun()
     device = ddp.resolve_device(config.device, env)
     out_dir = Path(out_dir)
@@ -271,9 +276,10 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
            env: ddp.DistEnv, device: torch.device, schema: Schema, console: Console | None, workers: int,
            started: float) -> TrainResult:
     _seed_everything(config.seed + env.rank)
-    with Catalog.open(root, create=False) as catalog:
-        samples = labelled(collect_samples(catalog, schema, config.network))
+    with Catalog.open(root, create=False, readonly=None) as catalog:
+        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include)))
         split = Split.from_dict(previous["split"]) if previous else split_for(catalog, schema, config)
+        dataset_id = catalog.catalog_id
     if not samples:
         what = "iterations" if config.network == "depth" else "effectively valid iterations of labelled garments"
         raise ClothError(f"no {what} in {root}; collect and label data first")
@@ -338,6 +344,7 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
                                    spec.input_hw, counts, root)
                 payload["calibration"] = {"method": "temperature", "fitted_on": "validation",
                                           "n": len(val_set), "temperatures": temperatures}
+                payload["dataset_id"] = dataset_id
                 save_checkpoint(ckpt_path, payload)
                 _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)

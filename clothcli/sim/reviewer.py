@@ -105,6 +105,18 @@ def review_store(catalog: Catalog, rows: list[IterationRow], seed: int = 0, miss
                  false_alarm_rate: float = FALSE_ALARM_RATE) -> ReviewTally:
     """Plan and record the verdicts in one transaction (all or none)."""
     tally = plan_reviews(catalog, rows, seed, miss_rate, false_alarm_rate)
-    catalog.add_reviews([(iid, verdict, SOURCE_SIM, AUTHOR, tally.notes[iid])
-                         for iid, verdict in tally.verdicts.items()])
+    # each verdict only where the iteration's review history is still what was planned on: a person who
+    # reviews one meanwhile (another process) keeps their verdict
+    latest = {iid: _latest_review_id(catalog, iid) for iid in tally.verdicts}
+    ids = catalog.add_reviews([(iid, verdict, SOURCE_SIM, AUTHOR, tally.notes[iid])
+                               for iid, verdict in tally.verdicts.items()], expect_latest=latest)
+    for iid, new_id in zip(list(tally.verdicts), ids, strict=True):
+        if new_id is None:
+            del tally.verdicts[iid]
+            tally.counts["reviewed meanwhile (kept)"] += 1
     return tally
+
+
+def _latest_review_id(catalog: Catalog, iteration_id: int) -> int | None:
+    history = catalog.review_history(iteration_id)
+    return int(history[-1]["id"]) if history else None
