@@ -7,6 +7,7 @@ and author, never override anyone's review, and err at the stated rates.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -103,3 +104,49 @@ def test_sim_review_dry_run_records_nothing(store):
 
 def test_sim_review_refuses_an_empty_store(tmp_path, capsys):
     assert run(["--data", str(tmp_path / "none"), "sim", "review"]) != 0
+
+
+def test_outlier_exposure_pulls_a_poor_grip_toward_uniform_and_counts_it_as_unlabelled():
+    import torch
+
+    from clothcli.learn.datasets import MISSING, OUTLIER
+    from clothcli.learn.metrics import masked_loss
+
+    logits = {"a": torch.tensor([[4.0, 0.0, 0.0], [0.0, 3.0, 0.0]], requires_grad=True)}
+    targets = torch.tensor([[0], [OUTLIER]])
+    plain, correct, counted = masked_loss(logits, targets, ["a"])
+    assert counted.tolist() == [1] and correct.tolist() == [1]
+    exposed, _, counted = masked_loss(logits, targets, ["a"], outlier_weight=0.5)
+    assert counted.tolist() == [1]
+    uniform_ce = -torch.log_softmax(logits["a"][1], 0).mean()
+    assert torch.isclose(exposed - plain, 0.5 * uniform_ce)
+    exposed.backward()
+    grad = logits["a"].grad[1]
+    assert grad[1] > 0 and grad[0] < 0 and grad[2] < 0  # descent lowers the confident class, raises the others
+    assert masked_loss(logits, torch.tensor([[MISSING], [OUTLIER]]), ["a"])[2].tolist() == [0]
+
+
+def test_training_after_the_review_uses_poor_grips_only_as_outliers(store, tmp_path):
+    from clothcli.learn.datasets import OUTLIER
+    from clothcli.learn.splits import Split
+    from clothcli.learn.train import TrainConfig, train
+
+    data = tmp_path / "copy"
+    data.mkdir()
+    (data / "recordings").symlink_to(store / "recordings")
+    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    assert run(["--data", str(data), "sim", "review", "--miss-rate", "0", "--false-alarm-rate", "0"]) == 0
+    schema = load_schema()
+    with Catalog.open(data) as catalog:
+        poor = {r.path for r in catalog.iterations() if r.contact and not r.effective_valid}
+        good = {r.path for r in catalog.iterations() if r.effective_valid}
+        samples = collect_samples(catalog, schema, "tactile", outliers=True)
+    assert poor and {s.path for s in samples} == poor | good
+    assert all((s.targets == (OUTLIER,) * len(schema.properties)) == (s.path in poor) for s in samples)
+    result = train(data, tmp_path / "m", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
+    split = Split.from_dict(json.loads((tmp_path / "m" / "split.json").read_text()))
+    roles = {s.path: split.role(s.garment_id, s.path) for s in samples}
+    assert result.counts["train"] == sum(role == "train" for role in roles.values())  # poor ones train ...
+    assert result.counts["val"] == sum(roles[p] == "val" for p in good)  # ... validation and test: good ones only
+    assert result.counts["test"] == sum(roles[p] == "test" for p in good)
+    assert any(roles[p] == "train" for p in poor)

@@ -33,6 +33,8 @@ from clothcli.store.catalog import LEARNING_KINDS, Catalog
 from clothcli.store.recording import RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
+# every target of a poor grip (contact, but marked invalid by a review) trained toward "no idea": outlier exposure
+OUTLIER = -2
 _OPEN_FILES_PER_WORKER = 128  # a file stays open across epochs (one descriptor each, no chunk cache used)
 _AUGMENT_STREAM = 0xA06
 
@@ -52,9 +54,11 @@ def head_sizes(network: str, schema: Schema) -> dict[str, int]:
 
 
 def collect_samples(catalog: Catalog, schema: Schema, network: str,
-                    kinds: tuple[str, ...] = LEARNING_KINDS) -> list[Sample]:
+                    kinds: tuple[str, ...] = LEARNING_KINDS, outliers: bool = False) -> list[Sample]:
     """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target.
     Only iterations of sessions of `kinds` (default: collect and import, not explore; see options.learning_kinds).
+    `outliers` (tactile networks): also the poor grips, iterations with contact that a review marked invalid,
+    every target OUTLIER (`is_outlier`): training pushes their prediction toward uniform.
 
     Ordered by path, not by catalog row: a dataset collected by parallel processes (rows in whichever
     order they committed) gives the same samples in the same order, hence the same training run."""
@@ -65,7 +69,10 @@ def collect_samples(catalog: Catalog, schema: Schema, network: str,
         if network == "depth":
             targets: tuple[int, ...] = (int(ok),)
         else:
-            if not ok or row.n_frames <= 0:
+            if row.n_frames <= 0 or (not ok and not (outliers and _poor_grip(row))):
+                continue
+            if not ok:
+                out.append(Sample(row.path, row.garment_id, ok, (OUTLIER,) * len(schema.properties)))
                 continue
             if row.garment_id not in labels_of:
                 labels_of[row.garment_id] = catalog.labels(row.garment_id, schema)
@@ -73,6 +80,15 @@ def collect_samples(catalog: Catalog, schema: Schema, network: str,
             targets = tuple(int(labels.get(p.key, MISSING)) for p in schema.properties)
         out.append(Sample(row.path, row.garment_id, ok, targets))
     return out
+
+
+def _poor_grip(row) -> bool:
+    """Contact by the automatic verdict, yet a review says invalid: the touch happened and gave poor data."""
+    return bool(row.contact) and row.review_verdict == "invalid"
+
+
+def is_outlier(sample: Sample) -> bool:
+    return bool(sample.targets) and sample.targets[0] == OUTLIER
 
 
 def garment_strata(catalog: Catalog, schema: Schema) -> dict[int, str]:

@@ -45,13 +45,14 @@ from clothcli.learn.datasets import (
     collect_samples,
     garment_strata,
     head_sizes,
+    is_outlier,
     make_dataset,
     make_loader,
     prepare_samples,
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
-from clothcli.learn.options import learning_kinds
+from clothcli.learn.options import OUTLIER_WEIGHT, learning_kinds
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
@@ -84,6 +85,9 @@ class TrainConfig:
     strict: bool = False  # refuse to train when a recording is unreadable (default: skip it, with a warning)
     amp: bool | None = None  # bf16 autocast; None: on for CUDA, off for CPU
     include: list[str] = field(default_factory=list)  # session kinds beyond collect/import (`--include explore`)
+    # tactile networks: weight of the reviewed poor grips' pull toward a uniform prediction (outlier exposure;
+    # 0.5 is Hendrycks et al.'s value, not tuned here); 0 trains on valid iterations only, as the paper
+    outlier_weight: float = OUTLIER_WEIGHT
 
     def check(self) -> None:
         learning_kinds(self.include)
@@ -101,6 +105,8 @@ class TrainConfig:
             raise ClothError("--threads must be at least 1")
         if not self.lr > 0:
             raise ClothError("--lr must be positive")
+        if not 0 <= self.outlier_weight <= 10:
+            raise ClothError(f"--outlier-weight must lie in 0 .. 10, got {self.outlier_weight}")
 
 
 @dataclass
@@ -277,7 +283,8 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
            started: float) -> TrainResult:
     _seed_everything(config.seed + env.rank)
     with Catalog.open(root, create=False, readonly=None) as catalog:
-        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include)))
+        outliers = config.network != "depth" and config.outlier_weight > 0
+        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include), outliers))
         split = Split.from_dict(previous["split"]) if previous else split_for(catalog, schema, config)
         dataset_id = catalog.catalog_id
     if not samples:
@@ -286,6 +293,8 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     spec = arch_spec(config.arch)
     prepared = _prepare(root, config, samples, spec.input_hw, env, workers, console)
     parts = partition(prepared.samples, split)
+    parts["val"] = [s for s in parts["val"] if not is_outlier(s)]  # validation and calibration: good grips only
+    parts["test"] = [s for s in parts["test"] if not is_outlier(s)]
     if not parts["train"]:
         raise ClothError("the split leaves no training iterations; collect more data or check --split-file")
     if config.pretrained and not previous:
@@ -323,7 +332,7 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     drop_last = len(train_set) > config.batch * env.world_size
     steps_per_epoch = len(_loader(train_set, config.batch, 0, True, config.seed, 0, env, drop_last))
     remaining = max(config.epochs - start_epoch, 0)
-    step = _Step(net, optimizer, keys, device, config.grad_clip, amp, cuda)
+    step = _Step(net, optimizer, keys, device, config.grad_clip, amp, cuda, config.outlier_weight)
     startup_s = time.perf_counter() - started
     with _progress(console, env.is_main) as bar:
         task = bar.add_task("train", total=steps_per_epoch * remaining, loss=0.0, acc=0.0)
@@ -363,6 +372,7 @@ class _Step:
     grad_clip: float
     amp: bool
     channels_last: bool
+    outlier_weight: float = 0.0
 
     def inputs(self, x: torch.Tensor) -> torch.Tensor:
         x = x.to(self.device, non_blocking=True)
@@ -375,7 +385,8 @@ class _Step:
         x, t = self.inputs(x), t.to(self.device, non_blocking=True)
         with self.autocast():
             out = self.net(x)
-        loss, correct, counted = masked_loss({k: v.float() for k, v in out.items()}, t, self.keys)
+        loss, correct, counted = masked_loss({k: v.float() for k, v in out.items()}, t, self.keys,
+                                             self.outlier_weight)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.grad_clip)

@@ -1,0 +1,101 @@
+"""Does the tactile network's confidence tell a poor grip from a good one? (Table III's AUROC, offline.)
+
+    .venv/bin/python bench/grip_confidence.py DATA [--model DATA/models/tactile] [--set unseen|seen|all]
+                                               [--json FILE]
+
+Every collected iteration with automatic contact of the chosen garments (default: the model's unseen ones)
+is predicted as `explore` predicts a trial (calibrated probabilities); its confidence is the washing method's
+top probability (`explore/decision.py`). Printed: the AUROC of that confidence for good against poor grips
+(the simulator's `x_sim_grip_quality`; never read by training), the same within each garment (mean over
+garments that have both), per poor cause, and the share of each kind that reaches the stop threshold. The
+offline twin of `explore --evaluate`'s last line, without exploring (minutes instead of a quarter hour); its
+grips are the random collection grips, not the depth network's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from clothcli.explore.decision import confidence
+from clothcli.learn.calibration import auroc
+from clothcli.learn.checkpoint import load_checkpoint, resolve_model_path
+from clothcli.learn.infer import CONFIDENCE_THRESHOLD, load_model, predict_iteration
+from clothcli.learn.splits import Split
+from clothcli.store.catalog import Catalog
+from clothcli.store.recording import open_iteration
+
+
+def _quality(path: Path) -> str:
+    with open_iteration(path) as h5:
+        value = h5.attrs.get("x_sim_grip_quality", "")
+    return (value.decode() if isinstance(value, bytes) else str(value)) or "good"
+
+
+def measure(root: Path, model_path: Path, which: str) -> dict:
+    model = load_model(model_path)
+    split = Split.from_dict(load_checkpoint(model_path)["split"])
+    test = set(split.test_garments)
+    rows = []
+    with Catalog.open(root, create=False, readonly=True) as catalog:
+        for row in catalog.iterations(kinds=("collect",)):
+            unseen = row.garment_id in test
+            if not row.contact or (which == "unseen" and not unseen) or (which == "seen" and unseen):
+                continue
+            path = catalog.iteration_path(row)
+            pred = predict_iteration(model, path)
+            probs = {p.key: np.asarray(p.probabilities) for p in pred.properties}
+            rows.append((row.garment_id, confidence(probs), _quality(path)))
+    conf = np.array([c for _, c, _ in rows])
+    good = np.array([q == "good" for _, _, q in rows])
+    garments = np.array([g for g, _, _ in rows])
+    within = [auroc(conf[garments == g], good[garments == g]) for g in sorted(set(garments.tolist()))]
+    within = [a for a in within if a is not None]
+    causes: dict[str, float | None] = {}
+    for cause in sorted({c for _, _, q in rows if q != "good" for c in q.split("+")}):
+        poor = np.array([cause in q.split("+") for _, _, q in rows])
+        keep = good | poor
+        causes[cause] = auroc(conf[keep], good[keep])
+    return {"set": which, "contact_iterations": len(rows), "poor": int((~good).sum()),
+            "auroc": auroc(conf, good), "auroc_within_garment": float(np.mean(within)) if within else None,
+            "garments_with_both": len(within), "auroc_by_cause": causes,
+            "mean_confidence_good": float(conf[good].mean()) if good.any() else None,
+            "mean_confidence_poor": float(conf[~good].mean()) if (~good).any() else None,
+            "confident_good": float((conf[good] >= CONFIDENCE_THRESHOLD).mean()) if good.any() else None,
+            "confident_poor": float((conf[~good] >= CONFIDENCE_THRESHOLD).mean()) if (~good).any() else None}
+
+
+def _fmt(v) -> str:
+    return "–" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("data", type=Path)
+    ap.add_argument("--model", type=Path, default=None)
+    ap.add_argument("--set", dest="which", choices=("unseen", "seen", "all"), default="unseen")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    try:
+        model_path = resolve_model_path(args.model or args.data / "models" / "tactile")
+        result = measure(args.data, model_path, args.which)
+    except Exception as exc:  # one line, like the CLI
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    result["model"] = str(model_path)
+    for key, value in result.items():
+        if key == "auroc_by_cause":
+            print("auroc_by_cause: " + ", ".join(f"{c} {_fmt(a)}" for c, a in value.items()))
+        else:
+            print(f"{key}: {_fmt(value)}")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
