@@ -89,6 +89,23 @@ def test_sim_review_marks_poor_grips_invalid_under_its_own_name_and_training_fol
         assert all(len(catalog.review_history(r.id)) == 1 for r in catalog.iterations())
 
 
+def test_sim_review_keeps_a_review_made_after_the_rows_were_read(store, tmp_path):
+    data = tmp_path / "copy"
+    data.mkdir()
+    (data / "recordings").symlink_to(store / "recordings")
+    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    with Catalog.open(data) as catalog:
+        rows = catalog.iterations()  # read before a person's review lands
+        first, second = rows[0], rows[1]
+        catalog.add_review(first.id, "invalid", source="person", author="ada")
+        catalog.add_review(second.id, "valid", source="person", author="ada")
+        catalog.add_reviews([(second.id, "withdrawn", "person", "ada", "")])  # undone: unreviewed again
+        tally = reviewer.review_store(catalog, rows, 0, 0.0, 0.0)
+        assert first.id not in tally.verdicts and tally.counts["reviewed meanwhile (kept)"] == 1
+        assert [h["author"] for h in catalog.review_history(first.id)] == ["ada"]
+        assert second.id in tally.verdicts and catalog.review_history(second.id)[-1]["author"] == reviewer.AUTHOR
+
+
 @pytest.mark.parametrize("args", [["--miss-rate", "1.5"], ["--false-alarm-rate", "-0.1"], ["--seed", "-1"]])
 def test_sim_review_refuses_bad_rates_in_one_line(store, args, capsys):
     assert run(["--data", str(store), "sim", "review", *args]) != 0

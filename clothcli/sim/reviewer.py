@@ -44,6 +44,7 @@ class ReviewTally:
     """What the simulated reviewer did; `poor_*` and `good_*` use the simulator's truth (reports only)."""
 
     verdicts: dict[int, str] = field(default_factory=dict)  # iteration id → verdict
+    expected: dict[int, int | None] = field(default_factory=dict)  # iteration id → its latest review id when planned
     notes: dict[int, str] = field(default_factory=dict)
     counts: Counter = field(default_factory=Counter)
 
@@ -90,6 +91,11 @@ def plan_reviews(catalog: Catalog, rows: list[IterationRow], seed: int = 0, miss
         if row.review_verdict is not None:
             tally.counts["already reviewed"] += 1
             continue
+        history = catalog.review_history(row.id)
+        if history and history[-1]["verdict"] != "withdrawn":  # reviewed since `rows` were read
+            tally.counts["reviewed meanwhile (kept)"] += 1
+            continue
+        tally.expected[row.id] = int(history[-1]["id"]) if history else None
         quality = grip_quality(catalog.iteration_path(row)) if row.contact else ""
         if row.contact and quality is None:
             raise ClothError(f"{row.path}: no simulator record of the grip (x_sim_grip_quality); the simulated "
@@ -107,16 +113,10 @@ def review_store(catalog: Catalog, rows: list[IterationRow], seed: int = 0, miss
     tally = plan_reviews(catalog, rows, seed, miss_rate, false_alarm_rate)
     # each verdict only where the iteration's review history is still what was planned on: a person who
     # reviews one meanwhile (another process) keeps their verdict
-    latest = {iid: _latest_review_id(catalog, iid) for iid in tally.verdicts}
     ids = catalog.add_reviews([(iid, verdict, SOURCE_SIM, AUTHOR, tally.notes[iid])
-                               for iid, verdict in tally.verdicts.items()], expect_latest=latest)
+                               for iid, verdict in tally.verdicts.items()], expect_latest=tally.expected)
     for iid, new_id in zip(list(tally.verdicts), ids, strict=True):
         if new_id is None:
             del tally.verdicts[iid]
             tally.counts["reviewed meanwhile (kept)"] += 1
     return tally
-
-
-def _latest_review_id(catalog: Catalog, iteration_id: int) -> int | None:
-    history = catalog.review_history(iteration_id)
-    return int(history[-1]["id"]) if history else None
