@@ -5,11 +5,13 @@
 
 Every collected iteration with automatic contact of the chosen garments (default: the model's unseen ones)
 is predicted as `explore` predicts a trial (calibrated probabilities); its confidence is the washing method's
-top probability (`explore/decision.py`). Printed: the AUROC of that confidence for good against poor grips
+top probability, discounted by the grip-quality head where the model has one (`explore/decision.py`). Printed:
+the AUROC of that confidence for good against poor grips
 (the simulator's `x_sim_grip_quality`; never read by training), the same within each garment (mean over
 garments that have both), per poor cause, and the share of each kind that reaches the stop threshold. The
 offline twin of `explore --evaluate`'s last line, without exploring (minutes instead of a quarter hour); its
-grips are the random collection grips, not the depth network's.
+grips are the random collection grips, not the depth network's. Also printed: the AUROC of the head's P(good)
+alone and of the undiscounted top probability (the paper's confidence).
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ import numpy as np
 from clothcli.explore.decision import confidence
 from clothcli.learn.calibration import auroc
 from clothcli.learn.checkpoint import load_checkpoint, resolve_model_path
-from clothcli.learn.infer import CONFIDENCE_THRESHOLD, load_model, predict_iteration
+from clothcli.learn.infer import CONFIDENCE_PROPERTY, CONFIDENCE_THRESHOLD, load_model, predict_iteration
+from clothcli.learn.options import GRIP_HEAD
 from clothcli.learn.splits import Split
 from clothcli.store.catalog import Catalog
 from clothcli.store.recording import open_iteration
@@ -49,19 +52,24 @@ def measure(root: Path, model_path: Path, which: str) -> dict:
             path = catalog.iteration_path(row)
             pred = predict_iteration(model, path)
             probs = {p.key: np.asarray(p.probabilities) for p in pred.properties}
-            rows.append((row.garment_id, confidence(probs), _quality(path)))
-    conf = np.array([c for _, c, _ in rows])
-    good = np.array([q == "good" for _, _, q in rows])
-    garments = np.array([g for g, _, _ in rows])
+            rows.append((row.garment_id, confidence(probs), _quality(path),
+                         float(probs[GRIP_HEAD][1]) if GRIP_HEAD in probs else None,
+                         float(np.max(probs[CONFIDENCE_PROPERTY]))))
+    conf = np.array([r[1] for r in rows])
+    good = np.array([r[2] == "good" for r in rows])
+    garments = np.array([r[0] for r in rows])
+    p_good = None if not rows or rows[0][3] is None else np.array([r[3] for r in rows])
+    raw = np.array([r[4] for r in rows])
     within = [auroc(conf[garments == g], good[garments == g]) for g in sorted(set(garments.tolist()))]
     within = [a for a in within if a is not None]
     causes: dict[str, float | None] = {}
-    for cause in sorted({c for _, _, q in rows if q != "good" for c in q.split("+")}):
-        poor = np.array([cause in q.split("+") for _, _, q in rows])
+    for cause in sorted({c for r in rows if r[2] != "good" for c in r[2].split("+")}):
+        poor = np.array([cause in r[2].split("+") for r in rows])
         keep = good | poor
         causes[cause] = auroc(conf[keep], good[keep])
     return {"set": which, "contact_iterations": len(rows), "poor": int((~good).sum()),
-            "auroc": auroc(conf, good), "auroc_within_garment": float(np.mean(within)) if within else None,
+            "auroc": auroc(conf, good), "auroc_p_good": None if p_good is None else auroc(p_good, good),
+            "auroc_undiscounted": auroc(raw, good), "auroc_within_garment": float(np.mean(within)) if within else None,
             "garments_with_both": len(within), "auroc_by_cause": causes,
             "mean_confidence_good": float(conf[good].mean()) if good.any() else None,
             "mean_confidence_poor": float(conf[~good].mean()) if (~good).any() else None,

@@ -123,28 +123,29 @@ def test_sim_review_refuses_an_empty_store(tmp_path, capsys):
     assert run(["--data", str(tmp_path / "none"), "sim", "review"]) != 0
 
 
-def test_outlier_exposure_pulls_a_poor_grip_toward_uniform_and_counts_it_as_unlabelled():
-    import torch
+def test_a_poor_touch_discounts_the_confidence_and_its_vote():
+    import numpy as np
 
-    from clothcli.learn.datasets import MISSING, OUTLIER
-    from clothcli.learn.metrics import masked_loss
+    from clothcli.explore.decision import TrialView, confidence, fuse
+    from clothcli.learn.calibration import given_good_grip
+    from clothcli.learn.options import GRIP_HEAD
 
-    logits = {"a": torch.tensor([[4.0, 0.0, 0.0], [0.0, 3.0, 0.0]], requires_grad=True)}
-    targets = torch.tensor([[0], [OUTLIER]])
-    plain, correct, counted = masked_loss(logits, targets, ["a"])
-    assert counted.tolist() == [1] and correct.tolist() == [1]
-    exposed, _, counted = masked_loss(logits, targets, ["a"], outlier_weight=0.5)
-    assert counted.tolist() == [1]
-    uniform_ce = -torch.log_softmax(logits["a"][1], 0).mean()
-    assert torch.isclose(exposed - plain, 0.5 * uniform_ce)
-    exposed.backward()
-    grad = logits["a"].grad[1]
-    assert grad[1] > 0 and grad[0] < 0 and grad[2] < 0  # descent lowers the confident class, raises the others
-    assert masked_loss(logits, torch.tensor([[MISSING], [OUTLIER]]), ["a"])[2].tolist() == [0]
+    sure = {"washing_method": np.array([0.9, 0.05, 0.05])}
+    assert confidence(sure) == pytest.approx(0.9)  # a model without the head: the paper's confidence
+    poor = {**sure, GRIP_HEAD: np.array([0.8, 0.2])}
+    # P(right) = P(good) p + P(poor) / C
+    assert confidence(poor) == pytest.approx(0.2 * 0.9 + 0.8 / 3)
+    assert confidence({**sure, GRIP_HEAD: np.array([0.0, 1.0])}) == pytest.approx(0.9)
+    assert GRIP_HEAD not in given_good_grip(poor, GRIP_HEAD)
+    other = {"washing_method": np.array([0.1, 0.8, 0.1]), GRIP_HEAD: np.array([0.05, 0.95])}
+    fused = fuse([TrialView(True, poor), TrialView(True, other)], 0.75)
+    assert int(np.argmax(fused.probs["washing_method"])) == 1 and GRIP_HEAD not in fused.probs
 
 
-def test_training_after_the_review_uses_poor_grips_only_as_outliers(store, tmp_path):
-    from clothcli.learn.datasets import OUTLIER
+def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(store, tmp_path):
+    from clothcli.learn.datasets import MISSING
+    from clothcli.learn.infer import load_model, predict_iteration
+    from clothcli.learn.options import GRIP_HEAD
     from clothcli.learn.splits import Split
     from clothcli.learn.train import TrainConfig, train
 
@@ -157,13 +158,20 @@ def test_training_after_the_review_uses_poor_grips_only_as_outliers(store, tmp_p
     with Catalog.open(data) as catalog:
         poor = {r.path for r in catalog.iterations() if r.contact and not r.effective_valid}
         good = {r.path for r in catalog.iterations() if r.effective_valid}
-        samples = collect_samples(catalog, schema, "tactile", outliers=True)
+        samples = collect_samples(catalog, schema, "tactile", grip_head=True)
+    n_props = len(schema.properties)
     assert poor and {s.path for s in samples} == poor | good
-    assert all((s.targets == (OUTLIER,) * len(schema.properties)) == (s.path in poor) for s in samples)
+    for s in samples:  # a poor grip teaches grip quality only; a valid one the properties too
+        assert s.targets[-1] == int(s.path not in poor) and len(s.targets) == n_props + 1
+        assert (s.targets[:-1] == (MISSING,) * n_props) == (s.path in poor)
     result = train(data, tmp_path / "m", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
     split = Split.from_dict(json.loads((tmp_path / "m" / "split.json").read_text()))
     roles = {s.path: split.role(s.garment_id, s.path) for s in samples}
     assert result.counts["train"] == sum(role == "train" for role in roles.values())  # poor ones train ...
-    assert result.counts["val"] == sum(roles[p] == "val" for p in good)  # ... validation and test: good ones only
-    assert result.counts["test"] == sum(roles[p] == "test" for p in good)
+    assert result.counts["val"] == sum(role == "val" for role in roles.values())  # poor ones calibrate the head
+    assert result.counts["test"] == sum(role == "test" for role in roles.values())
     assert any(roles[p] == "train" for p in poor)
+    model = load_model(tmp_path / "m")
+    assert GRIP_HEAD in model.keys
+    prediction = predict_iteration(model, data / sorted(poor)[0])
+    assert prediction.get(GRIP_HEAD).class_name in ("poor", "good")

@@ -17,7 +17,6 @@ from clothcli.learn.options import (
     DEFAULT_ARCH,
     GRIP_CLASSES,
     INCLUDE_KINDS,
-    OUTLIER_WEIGHT,
     PAPER_ARCH,
     SPLIT_MODES,
 )
@@ -59,10 +58,10 @@ def register(app: typer.Typer) -> None:
                                                help="Fix the split from a split.json (e.g. another model's)."),
         include: list[str] = typer.Option(None, "--include", metavar="explore",
                                           help=INCLUDE_HELP),
-        outlier_weight: float = typer.Option(OUTLIER_WEIGHT, "--outlier-weight",
-                                             help="Tactile networks: pull the poor grips (contact, reviewed invalid) "
-                                             "toward a uniform prediction with this weight; 0: valid ones only, "
-                                             "as the paper."),
+        grip_head: bool = typer.Option(True, "--grip-head/--no-grip-head",
+                                       help="Tactile networks: also learn P(good data) from the reviews (valid "
+                                       "against poor grips: contact, reviewed invalid); the confidence of a "
+                                       "trial uses it. --no-grip-head: the paper's heads only."),
     ) -> None:
         """Train a network on the store; `torchrun --nproc_per_node N .venv/bin/clothcli train ...` runs DDP."""
         from clothcli.learn.ddp import env_from_torchrun
@@ -73,7 +72,7 @@ def register(app: typer.Typer) -> None:
                              workers=workers, device=device, split=split,
                              split_file=str(split_file) if split_file else None,
                              pretrained=str(pretrained) if pretrained else None, threads=threads, cache=cache,
-                             strict=strict, amp=amp, include=list(include or []), outlier_weight=outlier_weight)
+                             strict=strict, amp=amp, include=list(include or []), grip_head=grip_head)
         root = data_root(ctx)
         out_dir = out or (root / "models" / network)
         result = train(root, out_dir, config, resume=resume, console=console)

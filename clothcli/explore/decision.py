@@ -14,6 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clothcli.learn.calibration import given_good_grip
+from clothcli.learn.options import GRIP_HEAD
+
 CONFIDENCE_KEY = "washing_method"
 
 Probs = dict[str, np.ndarray]  # property key → class probabilities (sum 1)
@@ -36,7 +39,10 @@ class Decision:
 
 
 def confidence(probs: Probs | None, key: str = CONFIDENCE_KEY) -> float:
-    return float(np.max(probs[key])) if probs is not None and key in probs else 0.0
+    """The top probability of `key`, discounted by the grip-quality head where the network has one."""
+    if probs is None or key not in probs:
+        return 0.0
+    return float(np.max(given_good_grip(probs, GRIP_HEAD)[key]))
 
 
 def is_confident(trial: TrialView, threshold: float, key: str = CONFIDENCE_KEY) -> bool:
@@ -70,7 +76,8 @@ def fuse(trials: list[TrialView], threshold: float, key: str = CONFIDENCE_KEY) -
     used = [t for t in with_probs if t.contact] or with_probs
     if not used:
         return Decision(None, None, "none", False)
-    probs = {k: normalised_product([t.probs[k] for t in used]) for k in used[0].probs}
+    each = [given_good_grip(t.probs, GRIP_HEAD) for t in used]  # a poor touch's vote counts for less
+    probs = {k: normalised_product([p[k] for p in each]) for k in each[0]}
     return Decision(probs, None, "fused", confidence(probs, key) >= threshold)
 
 

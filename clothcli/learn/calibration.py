@@ -74,6 +74,20 @@ def calibrate(probs: dict[str, np.ndarray], temperatures: dict[str, float] | Non
     return {k: scale(v, float(temperatures.get(k, 1.0))) for k, v in probs.items()}
 
 
+def given_good_grip(probs: dict[str, np.ndarray], quality_key: str) -> dict[str, np.ndarray]:
+    """Each property's class probabilities marginalised over whether the touch gave good data.
+
+    With P(good) = q from the grip-quality head, a good touch's answer is the network's, a poor touch's says
+    nothing (uniform over the classes): P(class) = q · p(class) + (1 − q) / C. The top probability is then the
+    chance that the answer is right, so a confident-looking answer from a poor touch is discounted. Probabilities
+    without a quality head are returned as they are.
+    """
+    if quality_key not in probs:
+        return dict(probs)
+    q = float(np.asarray(probs[quality_key], np.float64)[-1])
+    return {k: q * np.asarray(p, np.float64) + (1.0 - q) / len(p) for k, p in probs.items() if k != quality_key}
+
+
 def temperatures_of(doc: dict[str, Any]) -> dict[str, float]:
     """The temperatures stored in a model file ({} for a model trained before calibration existed: T = 1)."""
     cal = doc.get("calibration") or {}

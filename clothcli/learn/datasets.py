@@ -25,7 +25,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from clothcli.errors import ClothError, RecordingError
 from clothcli.learn.cache import CacheSpec, FrameCache
-from clothcli.learn.models import DEPTH_HEAD
+from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, resize_to
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
@@ -33,8 +33,6 @@ from clothcli.store.catalog import LEARNING_KINDS, Catalog
 from clothcli.store.recording import RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
-# every target of a poor grip (contact, but marked invalid by a review) trained toward "no idea": outlier exposure
-OUTLIER = -2
 _OPEN_FILES_PER_WORKER = 128  # a file stays open across epochs (one descriptor each, no chunk cache used)
 _AUGMENT_STREAM = 0xA06
 
@@ -47,18 +45,20 @@ class Sample:
     targets: tuple[int, ...]  # one class index per head, MISSING where unlabelled
 
 
-def head_sizes(network: str, schema: Schema) -> dict[str, int]:
+def head_sizes(network: str, schema: Schema, grip_head: bool = False) -> dict[str, int]:
+    """One head per property; `grip_head` (tactile networks): also GRIP_HEAD, poor (0) or good (1) data."""
     if network == "depth":
         return {DEPTH_HEAD: 2}
-    return {p.key: p.n_classes for p in schema.properties}
+    heads = {p.key: p.n_classes for p in schema.properties}
+    return {**heads, GRIP_HEAD: 2} if grip_head else heads
 
 
 def collect_samples(catalog: Catalog, schema: Schema, network: str,
-                    kinds: tuple[str, ...] = LEARNING_KINDS, outliers: bool = False) -> list[Sample]:
+                    kinds: tuple[str, ...] = LEARNING_KINDS, grip_head: bool = False) -> list[Sample]:
     """Tactile networks: effectively valid iterations with frames. Depth: every iteration, success as target.
     Only iterations of sessions of `kinds` (default: collect and import, not explore; see options.learning_kinds).
-    `outliers` (tactile networks): also the poor grips, iterations with contact that a review marked invalid,
-    every target OUTLIER (`is_outlier`): training pushes their prediction toward uniform.
+    `grip_head` (tactile networks): a last target for GRIP_HEAD, 1 on valid iterations, 0 on the poor grips
+    (contact, yet a review marked them invalid), which join with every property target MISSING.
 
     Ordered by path, not by catalog row: a dataset collected by parallel processes (rows in whichever
     order they committed) gives the same samples in the same order, hence the same training run."""
@@ -69,15 +69,17 @@ def collect_samples(catalog: Catalog, schema: Schema, network: str,
         if network == "depth":
             targets: tuple[int, ...] = (int(ok),)
         else:
-            if row.n_frames <= 0 or (not ok and not (outliers and _poor_grip(row))):
+            if row.n_frames <= 0 or (not ok and not (grip_head and _poor_grip(row))):
                 continue
-            if not ok:
-                out.append(Sample(row.path, row.garment_id, ok, (OUTLIER,) * len(schema.properties)))
-                continue
-            if row.garment_id not in labels_of:
-                labels_of[row.garment_id] = catalog.labels(row.garment_id, schema)
-            labels = labels_of[row.garment_id]
-            targets = tuple(int(labels.get(p.key, MISSING)) for p in schema.properties)
+            if ok:
+                if row.garment_id not in labels_of:
+                    labels_of[row.garment_id] = catalog.labels(row.garment_id, schema)
+                labels = labels_of[row.garment_id]
+                targets = tuple(int(labels.get(p.key, MISSING)) for p in schema.properties)
+            else:
+                targets = (MISSING,) * len(schema.properties)
+            if grip_head:
+                targets = (*targets, int(ok))
         out.append(Sample(row.path, row.garment_id, ok, targets))
     return out
 
@@ -85,10 +87,6 @@ def collect_samples(catalog: Catalog, schema: Schema, network: str,
 def _poor_grip(row) -> bool:
     """Contact by the automatic verdict, yet a review says invalid: the touch happened and gave poor data."""
     return bool(row.contact) and row.review_verdict == "invalid"
-
-
-def is_outlier(sample: Sample) -> bool:
-    return bool(sample.targets) and sample.targets[0] == OUTLIER
 
 
 def garment_strata(catalog: Catalog, schema: Schema) -> dict[int, str]:

@@ -19,7 +19,7 @@ from clothcli.learn.calibration import calibrate, expected_calibration_error, te
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
-from clothcli.learn.options import learning_kinds
+from clothcli.learn.options import GRIP_HEAD, learning_kinds
 from clothcli.learn.provenance import check_model_dataset
 from clothcli.learn.splits import Split
 from clothcli.learn.train import labelled, partition
@@ -110,6 +110,9 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
     torch_device = ddp.resolve_device(device, ddp.DistEnv())
     model.to(torch_device)
     network, keys, sizes = doc["network"], list(doc["head_keys"]), list(doc["head_sizes"])
+    if GRIP_HEAD in keys:  # Table II scores the properties (grip quality: bench/grip_confidence.py)
+        sizes.pop(keys.index(GRIP_HEAD))
+        keys.remove(GRIP_HEAD)
     parts = partition(samples, Split.from_dict(doc["split"]))
     input_hw = tuple(doc["input_hw"])
     prepared = prepare_samples(root, network, parts["val"] + parts["test"], input_hw, use_cache, max(workers, 1),

@@ -19,10 +19,10 @@ import numpy as np
 import torch
 
 from clothcli.errors import ModelError, RecordingError
-from clothcli.learn.calibration import temperatures_of
+from clothcli.learn.calibration import given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.models import DEPTH_HEAD
-from clothcli.learn.options import GRIP_CLASSES
+from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
+from clothcli.learn.options import GRIP_CLASSES, GRIP_QUALITY_CLASSES
 from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
@@ -68,7 +68,8 @@ class Prediction:
     confident: bool | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
-        top = next((p.probability for p in self.properties if p.key == CONFIDENCE_PROPERTY), None)
+        probs = given_good_grip({p.key: np.asarray(p.probabilities) for p in self.properties}, GRIP_HEAD)
+        top = float(np.max(probs[CONFIDENCE_PROPERTY])) if CONFIDENCE_PROPERTY in probs else None
         self.confident = None if top is None else bool(top >= CONFIDENCE_THRESHOLD)
 
     def get(self, key: str) -> PropertyPrediction:
@@ -94,6 +95,8 @@ def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str
         best = int(p.argmax())
         if key == DEPTH_HEAD:
             name, class_name = "Grip success", GRIP_CLASSES[best]
+        elif key == GRIP_HEAD:
+            name, class_name = "Grip quality", GRIP_QUALITY_CLASSES[best]
         else:
             prop = model.schema.get(key)
             name, class_name = prop.name, prop.classes[best].name

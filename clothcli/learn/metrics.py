@@ -8,29 +8,23 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from clothcli.learn.datasets import MISSING, OUTLIER
+from clothcli.learn.datasets import MISSING
 
 
-def masked_loss(logits: dict[str, torch.Tensor], targets: torch.Tensor, keys: list[str], outlier_weight: float = 0.0
+def masked_loss(logits: dict[str, torch.Tensor], targets: torch.Tensor, keys: list[str]
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Sum over heads of the mean cross-entropy over the labelled samples; (loss, correct, counted) per head.
 
-    Rows whose targets are OUTLIER (poor grips) add `outlier_weight` × the cross-entropy from the uniform
-    distribution to each head's prediction (outlier exposure, Hendrycks et al., ICLR 2019): the network learns
-    to say "no idea" on poor data, so its confidence can tell a poor grip from a good one. They are not
-    counted as labelled. A head without a label in the batch still joins the graph at weight 0, so DDP sees
-    every parameter take part in every step.
+    A head without a label in the batch still joins the graph at weight 0, so DDP sees every
+    parameter take part in every step.
     """
     loss = torch.zeros((), device=targets.device)
     correct = torch.zeros(len(keys))
     counted = torch.zeros(len(keys))
     for j, key in enumerate(keys):
         out, t = logits[key], targets[:, j]
-        mask = t >= 0
+        mask = t != MISSING
         loss = loss + 0.0 * out.sum()
-        poor = t == OUTLIER
-        if outlier_weight > 0 and poor.any():
-            loss = loss - outlier_weight * F.log_softmax(out[poor].float(), 1).mean()
         if mask.any():
             loss = loss + F.cross_entropy(out[mask], t[mask])
             correct[j] = (out[mask].argmax(1) == t[mask]).sum().item()

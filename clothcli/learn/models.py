@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from clothcli.errors import ModelError
-from clothcli.learn.options import DEFAULT_ARCH, NETWORKS, PAPER_ARCH  # noqa: F401 - re-exported
+from clothcli.learn.options import DEFAULT_ARCH, GRIP_HEAD, NETWORKS, PAPER_ARCH  # noqa: F401 - re-exported
 
 DEPTH_HEAD = "grip_success"
 TRUNK_PREFIXES = ("features.", "classifier.")

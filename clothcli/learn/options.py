@@ -4,9 +4,9 @@ NETWORKS = ("tactile", "video", "depth")
 ARCH_NAMES = ("compact", "compact2", "vgg16", "vgg19")
 PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
-# outlier exposure of the reviewed poor grips (learn/metrics.py); Hendrycks et al. (ICLR 2019) use 0.5
-OUTLIER_WEIGHT = 0.5
 GRIP_CLASSES = ("fail", "success")
+GRIP_HEAD = "grip_quality"  # tactile networks: P(the touch gave good data), learnt from the reviews
+GRIP_QUALITY_CLASSES = ("poor", "good")
 COMBINE_METHODS = ("product", "mean")
 SPLIT_MODES = ("random", "icra18")
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them

@@ -45,14 +45,13 @@ from clothcli.learn.datasets import (
     collect_samples,
     garment_strata,
     head_sizes,
-    is_outlier,
     make_dataset,
     make_loader,
     prepare_samples,
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
-from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
-from clothcli.learn.options import OUTLIER_WEIGHT, learning_kinds
+from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
+from clothcli.learn.options import learning_kinds
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
@@ -85,9 +84,9 @@ class TrainConfig:
     strict: bool = False  # refuse to train when a recording is unreadable (default: skip it, with a warning)
     amp: bool | None = None  # bf16 autocast; None: on for CUDA, off for CPU
     include: list[str] = field(default_factory=list)  # session kinds beyond collect/import (`--include explore`)
-    # tactile networks: weight of the reviewed poor grips' pull toward a uniform prediction (outlier exposure;
-    # 0.5 is Hendrycks et al.'s value, not tuned here); 0 trains on valid iterations only, as the paper
-    outlier_weight: float = OUTLIER_WEIGHT
+    # tactile networks: a grip-quality head learnt from the reviews (valid against poor grips), which makes the
+    # trial's confidence (explore/decision.py) mean "good data and the right class"; False: the paper's heads
+    grip_head: bool = True
 
     def check(self) -> None:
         learning_kinds(self.include)
@@ -105,8 +104,6 @@ class TrainConfig:
             raise ClothError("--threads must be at least 1")
         if not self.lr > 0:
             raise ClothError("--lr must be positive")
-        if not 0 <= self.outlier_weight <= 10:
-            raise ClothError(f"--outlier-weight must lie in 0 .. 10, got {self.outlier_weight}")
 
 
 @dataclass
@@ -283,23 +280,22 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
            started: float) -> TrainResult:
     _seed_everything(config.seed + env.rank)
     with Catalog.open(root, create=False, readonly=None) as catalog:
-        outliers = config.network != "depth" and config.outlier_weight > 0
-        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include), outliers))
+        grip = config.network != "depth" and config.grip_head
+        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include), grip))
         split = Split.from_dict(previous["split"]) if previous else split_for(catalog, schema, config)
         dataset_id = catalog.catalog_id
-    if not samples:
+    n_props = len(schema.properties)
+    if not samples or (grip and not any(t != MISSING for s in samples for t in s.targets[:n_props])):
         what = "iterations" if config.network == "depth" else "effectively valid iterations of labelled garments"
         raise ClothError(f"no {what} in {root}; collect and label data first")
     spec = arch_spec(config.arch)
     prepared = _prepare(root, config, samples, spec.input_hw, env, workers, console)
     parts = partition(prepared.samples, split)
-    parts["val"] = [s for s in parts["val"] if not is_outlier(s)]  # validation and calibration: good grips only
-    parts["test"] = [s for s in parts["test"] if not is_outlier(s)]
     if not parts["train"]:
         raise ClothError("the split leaves no training iterations; collect more data or check --split-file")
     if config.pretrained and not previous:
         check_pretrained_split(config.pretrained, split)
-    heads = head_sizes(config.network, schema)
+    heads = head_sizes(config.network, schema, grip)
     keys, sizes = list(heads), list(heads.values())
     cache = prepared.cache
     train_set = make_dataset(config.network, root, parts["train"], cache, spec.input_hw, True, config.seed)
@@ -332,7 +328,7 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     drop_last = len(train_set) > config.batch * env.world_size
     steps_per_epoch = len(_loader(train_set, config.batch, 0, True, config.seed, 0, env, drop_last))
     remaining = max(config.epochs - start_epoch, 0)
-    step = _Step(net, optimizer, keys, device, config.grad_clip, amp, cuda, config.outlier_weight)
+    step = _Step(net, optimizer, keys, device, config.grad_clip, amp, cuda)
     startup_s = time.perf_counter() - started
     with _progress(console, env.is_main) as bar:
         task = bar.add_task("train", total=steps_per_epoch * remaining, loss=0.0, acc=0.0)
@@ -372,7 +368,6 @@ class _Step:
     grad_clip: float
     amp: bool
     channels_last: bool
-    outlier_weight: float = 0.0
 
     def inputs(self, x: torch.Tensor) -> torch.Tensor:
         x = x.to(self.device, non_blocking=True)
@@ -385,8 +380,7 @@ class _Step:
         x, t = self.inputs(x), t.to(self.device, non_blocking=True)
         with self.autocast():
             out = self.net(x)
-        loss, correct, counted = masked_loss({k: v.float() for k, v in out.items()}, t, self.keys,
-                                             self.outlier_weight)
+        loss, correct, counted = masked_loss({k: v.float() for k, v in out.items()}, t, self.keys)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.grad_clip)
@@ -423,7 +417,7 @@ def _validate(model, val_set, config: TrainConfig, device, keys, sizes, workers:
     scores = score_all(probs, targets, keys, sizes)
     losses = [s.loss for s in scores if s.loss is not None]
     row: dict[str, Any] = {"val_loss": round(float(np.sum(losses)), 5) if losses else "",
-                           "val_acc": round(mean_accuracy(scores) or 0.0, 5)}
+                           "val_acc": round(mean_accuracy([s for s in scores if s.key != GRIP_HEAD]) or 0.0, 5)}
     for s in scores:
         row[f"val_acc_{s.key}"] = "" if s.accuracy is None else round(s.accuracy, 5)
     return row, temperatures
