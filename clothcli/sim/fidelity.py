@@ -5,8 +5,9 @@ centre and radius. `render_press(sensor, i)` renders press i from that annotatio
 until the gel, solved as an elastic layer (`gel.py`), touches it over the annotated radius; the sensor's
 calibration turns the gel surface into colour. The comparison uses the issue's plain detector on both
 frames: |frame - f0| summed over RGB above a threshold (60 and 30 levels), largest blob, its area-equivalent
-radius; plus the mean change per colour channel inside the annotated contact, and the mean absolute error
-in the ring r..2r around it against that of drawing nothing (f0).
+radius; plus the mean change per colour channel inside the annotated contact (signed, frame - f0, and its
+magnitude |frame - f0|), and the mean absolute error in the ring r..2r around it against that of drawing
+nothing (f0).
 """
 
 from __future__ import annotations
@@ -90,23 +91,24 @@ def press_depth_for_radius(optics: OpticalModel, centre_px: np.ndarray, radius_p
     return depth
 
 
-def render_press_surface(sensor: str, i: int) -> tuple[np.ndarray, float]:
-    """(gel surface (480, 640) mm, press depth mm) of press i of `sensor`'s pack, from its annotation."""
+def render_press_surface(sensor: str, i: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """(ball penetration, gel surface, both (480, 640) mm; press depth mm) of press i of `sensor`'s pack,
+    from its annotation."""
     presses = _presses(sensor)
     optics = _optics(sensor)
     radius_mm = BALL_RADIUS_MM[sensor]
     depth = press_depth_for_radius(optics, presses.centres_px[i], float(presses.radii_px[i]), radius_mm)
     penetration = ball_penetration(distance_mm(optics, presses.centres_px[i]), radius_mm, depth)
     _, surface = contact_radius_px(optics, penetration)
-    return surface, depth
+    return penetration, surface, depth
 
 
 def render_press(sensor: str, i: int) -> np.ndarray:
     """The uint8 RGB frame (480, 640, 3) of press i of the taxim pack `sensor` ("gelsight" or "gelsight_mini"),
     rendered from its annotated centre and radius on that sensor's calibration (no noise, no markers)."""
-    surface, _ = render_press_surface(sensor, i)
+    penetration, surface, _ = render_press_surface(sensor, i)
     optics = _optics(sensor)
-    change = optics.intensity_change_of_surface(surface)
+    change = optics.intensity_change_of_surface(surface, optics.in_contact(penetration, surface))
     return np.clip(np.rint(optics.background_rgb + change), 0, 255).astype(np.uint8)
 
 
@@ -153,13 +155,17 @@ def compare_press(sensor: str, i: int) -> tuple[PressComparison, np.ndarray]:
     return comparison, ours
 
 
+CHANGE_GOAL = 0.15  # issue 12: the mean change inside the contact within 15 % of the real one, per channel
+
+
 @dataclass(frozen=True)
 class FidelityFigures:
     sensor: str
     presses: int
     radius_error: tuple[float, ...]  # per threshold: median over presses of rendered / real blob radius - 1
-    change_error_rgb: np.ndarray  # per channel: mean rendered |change| / mean real |change| - 1, inside the contact
+    change_rgb: tuple[np.ndarray, np.ndarray]  # mean |change| per channel inside the contact (rendered, real)
     signed_change_rgb: tuple[np.ndarray, np.ndarray]  # mean signed change per channel (rendered, real)
+    signed_spread_rgb: np.ndarray  # standard error over the presses of the real mean signed change, per channel
     ring_mae: float  # mean over presses
     ring_mae_nothing: float
 
@@ -167,15 +173,44 @@ class FidelityFigures:
     def ring_ratio(self) -> float:
         return self.ring_mae / self.ring_mae_nothing
 
+    @property
+    def change_error_rgb(self) -> np.ndarray:
+        """Per channel: mean rendered |change| / mean real |change| - 1, inside the contact."""
+        return self.change_rgb[0] / self.change_rgb[1] - 1.0
+
+    @property
+    def signed_within_spread(self) -> np.ndarray:
+        """Per channel: whether 15 % of the real signed mean is below what the presses themselves reproduce (the
+        standard error of that mean over the presses): the goal is then held to 15 % of the mean magnitude."""
+        return CHANGE_GOAL * np.abs(self.signed_change_rgb[1]) < self.signed_spread_rgb
+
+    @property
+    def signed_ratio_error_rgb(self) -> np.ndarray:
+        """Per channel: rendered / real mean signed change - 1, inside the contact."""
+        return self.signed_change_rgb[0] / self.signed_change_rgb[1] - 1.0
+
+    @property
+    def signed_error_rgb(self) -> np.ndarray:
+        """Per channel: `signed_ratio_error_rgb`, or where `signed_within_spread` the difference of the signed
+        means over the real mean magnitude; the goal is |error| <= CHANGE_GOAL."""
+        ours, real = self.signed_change_rgb
+        return np.where(self.signed_within_spread, (ours - real) / self.change_rgb[1], self.signed_ratio_error_rgb)
+
     def lines(self) -> list[str]:
         radius = ", ".join(f"at {t:g}: {e:+.1%}" for t, e in zip(BLOB_THRESHOLDS, self.radius_error, strict=True))
         change = ", ".join(f"{c} {e:+.1%}" for c, e in zip("RGB", self.change_error_rgb, strict=True))
         ours, real = self.signed_change_rgb
-        signed = ", ".join(f"{c} {a:+.1f} vs {b:+.1f}" for c, a, b in zip("RGB", ours, real, strict=True))
+        columns = zip("RGB", ours, real, self.signed_ratio_error_rgb, self.signed_error_rgb, self.signed_within_spread,
+                      strict=True)
+        signed = ", ".join(f"{c} {a:+.2f} vs {b:+.2f} ({e:+.1%}" + (f"; {m:+.1%} of |change|)" if w else ")")
+                           for c, a, b, e, m, w in columns)
+        spread = ", ".join(f"{c} {v:.2f}" for c, v in zip("RGB", self.signed_spread_rgb, strict=True))
         return [f"{self.sensor}, {self.presses} real presses at 640x480:",
                 f"  blob radius, median rendered/real - 1: {radius} (goal within ±5 %)",
+                f"  mean signed change inside the contact, rendered vs real: {signed} (goal within ±15 %)",
+                f"    (standard error of the real mean over the presses: {spread} levels; where 15 % of the real mean "
+                f"is below it, also against 15 % of |change|)",
                 f"  mean |change| inside the contact, rendered/real - 1: {change} (goal within ±15 %)",
-                f"  mean signed change inside the contact, rendered vs real: {signed}",
                 f"  ring r..2r MAE {self.ring_mae:.2f} vs drawing nothing {self.ring_mae_nothing:.2f}: "
                 f"{self.ring_ratio:.2f} (goal <= 0.50)"]
 
@@ -186,10 +221,12 @@ def fidelity_figures(sensor: str, indices: range | list[int] | None = None) -> F
     results = [compare_press(sensor, i)[0] for i in indices]
     radius_error = tuple(float(np.median([r.blob_radius_px[k][0] / max(r.blob_radius_px[k][1], 1e-9) for r in results]))
                          - 1.0 for k in range(len(BLOB_THRESHOLDS)))
-    ours = np.mean([r.change_rgb[0] for r in results], axis=0)
-    real = np.mean([r.change_rgb[1] for r in results], axis=0)
-    signed = (np.mean([r.signed_change_rgb[0] for r in results], axis=0),
-              np.mean([r.signed_change_rgb[1] for r in results], axis=0))
-    return FidelityFigures(sensor, len(results), radius_error, ours / real - 1.0, signed,
-                           float(np.mean([r.ring_mae for r in results])),
+
+    def mean_pair(field: str) -> tuple[np.ndarray, np.ndarray]:
+        return tuple(np.mean([getattr(r, field)[k] for r in results], axis=0) for k in (0, 1))
+
+    real_signed = np.array([r.signed_change_rgb[1] for r in results])
+    spread = real_signed.std(axis=0, ddof=1) / np.sqrt(len(results)) if len(results) > 1 else np.zeros(3)
+    return FidelityFigures(sensor, len(results), radius_error, mean_pair("change_rgb"), mean_pair("signed_change_rgb"),
+                           spread, float(np.mean([r.ring_mae for r in results])),
                            float(np.mean([r.ring_mae_nothing for r in results])))

@@ -11,6 +11,13 @@ Where the files are absent an analytic three-light Lambertian model stands in.
 The gel is an elastic layer: around what presses into it the surface is pulled down too, so the contact edge
 and the slope just outside it come from the contact mechanics in `gel.py` (each sensor's gel has its own
 screening length), not from the object's outline alone.
+
+Where the gel touches the object its membrane looks different even where it is flat: pressed against the
+object it reflects the LEDs differently. The calibration was fitted on pixels in contact, so each bin's
+polynomial holds that contact change, and its zero-slope bin holds it alone (on the lab GelSight: a ramp
+along each LED's axis, -13 to +25 levels across the image; README, "Fidelity"). So a pixel's change is its
+bin's polynomial minus the zero-slope bin's, plus the zero-slope bin's where the gel is in contact: an
+untouched gel renders as f0, a touched flat one as the real sensor shows it.
 """
 
 from __future__ import annotations
@@ -35,14 +42,17 @@ class SensorModel:
     name: str
     pixmm: float  # mm per pixel at 640x480
     screening_mm: float  # the gel layer's screening length (gel.py), fitted on the pack's presses (README)
+    # whether the calibration's zero-slope bin is the change of a flat gel in contact (module docstring): it is
+    # on the lab GelSight (its 48 presses' centres show it); the Mini's is not what its own presses show (README)
+    contact_change: bool
 
 
 SENSORS: dict[str, SensorModel] = {
     # 0.0295 mm/px: taxim's params.json for this sensor; it also fits the 48 presses of its 4 mm ball (README)
-    "gelsight": SensorModel("gelsight", 0.0295, 1.62),
+    "gelsight": SensorModel("gelsight", 0.0295, 1.62, True),
     # 0.0634 mm/px at 320x240 in GelSight's own SDK configuration for the Mini (gs_sdk): 0.0317 at 640x480;
     # taxim's params.json for the Mini repeats the lab sensor's 0.0295
-    "gelsight_mini": SensorModel("gelsight_mini", 0.0317, 0.7),
+    "gelsight_mini": SensorModel("gelsight_mini", 0.0317, 0.7, False),
 }
 DEFAULT_SENSOR = "gelsight"
 DEFAULT_PIXMM = SENSORS[DEFAULT_SENSOR].pixmm
@@ -70,6 +80,7 @@ class Calibration:
     bins: int
     sensor: str = DEFAULT_SENSOR
     screening_mm: float = SENSORS[DEFAULT_SENSOR].screening_mm
+    contact_change: bool = False  # the zero-slope bin is drawn where the gel touches the object (SensorModel)
 
 
 @lru_cache(maxsize=4)
@@ -88,7 +99,7 @@ def load_calibration(sensor: str = DEFAULT_SENSOR) -> Calibration:
     dome_px = np.load(folder / "gelmap.npy").astype(np.float32)
     dome_mm = (dome_px - dome_px.max()) * model.pixmm
     return Calibration("taxim", f0_rgb, dome_mm.astype(np.float32), model.pixmm, table.reshape(bins * bins, 6, 3),
-                       bins, model.name, model.screening_mm)
+                       bins, model.name, model.screening_mm, model.contact_change)
 
 
 def analytic_calibration(model: SensorModel = SENSORS[DEFAULT_SENSOR]) -> Calibration:
@@ -144,6 +155,7 @@ class OpticalModel:
         self.gel = GelLayer(self.height, self.width, self.mm_per_px, calibration.screening_mm)
         self.slope_lut = self._slope_lut()
         self.tile_offset, self.tile_centres = self._tiles()
+        self.contact_rgb = self._contact_change()
         self._tables: dict[tuple[float, float, float], np.ndarray] = {}
 
     # ---- tables --------------------------------------------------------------------------------------
@@ -159,7 +171,11 @@ class OpticalModel:
         n, g = SLOPE_LUT_SIZE, SLOPE_LUT_RANGE
         centres = (np.arange(n, dtype=np.float64) + 0.5) * (2 * g / n) - g
         d_row, d_col = np.meshgrid(centres, centres, indexing="ij")  # lut[row = d_row cell, col = d_col cell]
-        return self.bin_of_slope(d_row, d_col)
+        lut = self.bin_of_slope(d_row, d_col)
+        # WHY: slope 0 falls on the corner of four cells whose centres are 0.7 cells off in both axes, above
+        # FLAT_SLOPE: without this a flat gel would read a direction's lowest bin (1-2 levels off f0)
+        lut[np.hypot(d_row, d_col) <= FLAT_SLOPE + (g / n) * math.sqrt(2.0)] = self.flat_bin
+        return lut
 
     def _tiles(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-pixel offset of its tile in the colour table, and the tiles' centres (full-res x, y)."""
@@ -173,6 +189,16 @@ class OpticalModel:
         cy, cx = np.meshgrid((np.arange(ny) + 0.5) * TILE_PX - 0.5, (np.arange(nx) + 0.5) * TILE_PX - 0.5,
                              indexing="ij")
         return offset.astype(np.int32), np.stack([cx.ravel(), cy.ravel()], axis=1)
+
+    def _contact_change(self) -> np.ndarray | None:
+        """(h, w, 3) float32: the change of a flat gel in contact at each pixel (the zero-slope bin), or None."""
+        if self.calibration.poly is None or not self.calibration.contact_change:
+            return None
+        x = (np.arange(self.width, dtype=np.float64) + 0.5) * FULL_WIDTH / self.width - 0.5
+        y = (np.arange(self.height, dtype=np.float64) + 0.5) * FULL_HEIGHT / self.height - 0.5
+        xx, yy = np.meshgrid(x, y)
+        features = np.stack([xx * xx, yy * yy, xx * yy, xx, yy, np.ones_like(xx)], axis=-1)
+        return (features @ self.calibration.poly[self.flat_bin].astype(np.float64)).astype(np.float32)
 
     def bin_change(self) -> np.ndarray:
         """(tiles, bins², 3) float32: each bin's intensity change at each tile's centre."""
@@ -203,6 +229,21 @@ class OpticalModel:
     def gel_surface(self, indentation_mm: np.ndarray) -> np.ndarray:
         """The elastomer's displacement for an object's penetration: the contact solution of `gel.py`."""
         return self.gel.surface(indentation_mm)
+
+    @staticmethod
+    def in_contact(indentation_mm: np.ndarray, surface_mm: np.ndarray) -> np.ndarray:
+        """Where the gel touches the object: the surface is the object's own there (`GelLayer.surface`)."""
+        return (indentation_mm > 0.0) & (indentation_mm >= surface_mm)
+
+    def add_contact_change(self, out: np.ndarray, contact: np.ndarray, r0: int = 0,
+                           contact_rgb: np.ndarray | None = None) -> None:
+        """Add, in place, the flat-in-contact change (`contact_rgb`, by default this calibration's) where
+        `contact`; `out` and `contact` hold rows r0… of the frame."""
+        contact_rgb = self.contact_rgb if contact_rgb is None else contact_rgb
+        if contact_rgb is None:
+            return
+        n = out.shape[0]
+        cv2.add(out, contact_rgb[r0:r0 + n], dst=out, mask=np.ascontiguousarray(contact).view(np.uint8))
 
     def slopes(self, surface_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Surface slope (dimensionless) along image rows and columns, central differences."""
@@ -253,20 +294,25 @@ class OpticalModel:
 
     def intensity_change(self, indentation_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(h, w, 3) float32 intensity change (0..255 units) that the indentation causes, and the gel surface."""
-        surface = self.gel_surface(indentation_mm.astype(np.float32, copy=False))
-        return self.intensity_change_of_surface(surface), surface
+        indentation_mm = indentation_mm.astype(np.float32, copy=False)
+        surface = self.gel_surface(indentation_mm)
+        return self.intensity_change_of_surface(surface, self.in_contact(indentation_mm, surface)), surface
 
-    def intensity_change_of_surface(self, surface_mm: np.ndarray) -> np.ndarray:
-        """(h, w, 3) float32 intensity change of a gel surface (its displacement, mm)."""
+    def intensity_change_of_surface(self, surface_mm: np.ndarray, contact: np.ndarray | None = None) -> np.ndarray:
+        """(h, w, 3) float32 intensity change of a gel surface (its displacement, mm), touching the object
+        where `contact` (None: nowhere)."""
         out = np.zeros((self.height, self.width, 3), np.float32)
         rows = self.active_rows(surface_mm)
         if rows[1] > rows[0]:
             out[rows[0]:rows[1]] = self.packed_change(surface_mm, rows, self.colour_table())[..., :3]
+        if contact is not None:
+            self.add_contact_change(out, contact)
         return out
 
     def intensity_change_exact(self, indentation_mm: np.ndarray) -> np.ndarray:
         """The same change from the per-pixel polynomial (slow; for checking the tables)."""
-        surface = self.gel_surface(indentation_mm.astype(np.float32, copy=False))
+        indentation_mm = indentation_mm.astype(np.float32, copy=False)
+        surface = self.gel_surface(indentation_mm)
         d_row, d_col = self.slopes(surface)
         if self.calibration.poly is None:
             return np.where((np.hypot(d_row, d_col) > FLAT_SLOPE)[..., None], lambertian_change(d_row, d_col), 0.0)
@@ -277,4 +323,7 @@ class OpticalModel:
         features = np.stack([x * x, y * y, x * y, x, y, np.ones_like(x)], axis=1)
         poly = self.calibration.poly.astype(np.float64)
         value = np.einsum("nk,nkc->nc", features, poly[b] - poly[self.flat_bin])
+        if self.calibration.contact_change:  # the zero-slope bin back where the gel touches the object
+            contact = self.in_contact(indentation_mm, surface).ravel()[:, None]
+            value += np.einsum("nk,kc->nc", features, poly[self.flat_bin]) * contact
         return value.reshape(self.height, self.width, 3).astype(np.float32)

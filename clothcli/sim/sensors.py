@@ -85,6 +85,8 @@ class SimSensor:
             background = background * (1.0 + 0.05 * field) * np.array(spec.gain_rgb, np.float32)
         self.background = background.astype(np.float32)
         self.table = optics.colour_table(spec.gain_rgb)
+        gain = np.asarray(spec.gain_rgb, np.float32)
+        self.contact_rgb = None if optics.contact_rgb is None else optics.contact_rgb * gain
         self.markers = self._layout(h, w)
         r = spec.marker_radius_px * self.scale
         k = int(math.ceil(2.5 * r))
@@ -156,7 +158,8 @@ class SimSensor:
         if not indentation_mm.any():
             return self.blank(rng)
         optics = self.optics
-        surface = optics.gel_surface(indentation_mm.astype(np.float32, copy=False))
+        indentation_mm = indentation_mm.astype(np.float32, copy=False)
+        surface = optics.gel_surface(indentation_mm)
         r0, r1 = optics.active_rows(surface)
         noise = self._noise(rng)
         frame = np.empty((optics.height, optics.width, 3), np.uint8)
@@ -169,6 +172,9 @@ class SimSensor:
             cv2.cvtColor(packed.view(np.uint8), cv2.COLOR_RGBA2RGB, dst=change.view(np.uint8))
             lit = scratch["lit"][:r1 - r0]
             cv2.add(self.background[r0:r1], change, dst=lit, dtype=cv2.CV_32F)
+            if self.contact_rgb is not None:
+                contact = optics.in_contact(indentation_mm[r0:r1], surface[r0:r1])
+                optics.add_contact_change(lit, contact, r0, self.contact_rgb)
             self._stamp_markers(lit, self.marker_positions(surface, shear_dir, shear_mm), r0)
             cv2.add(lit, noise[r0:r1], dst=frame[r0:r1], dtype=cv2.CV_8U)
         return frame
