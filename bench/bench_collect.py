@@ -89,7 +89,7 @@ def gelsight_like_frames(n: int, height: int = 480, width: int = 640) -> tuple[n
 def bench_writer(repeats: int) -> None:
     from factories import make_record
 
-    from clothcli.store.recording import DEFAULT_DEFLATE_LEVEL, write_iteration
+    from clothcli.store.recording import DEFAULT_FRAME_CODEC, write_iteration
 
     frames, background = gelsight_like_frames(25)
     rec = make_record(n_frames=1)
@@ -102,8 +102,8 @@ def bench_writer(repeats: int) -> None:
         ms, cpu_ms = _median_ms(lambda: write_iteration(next(paths), rec), repeats)
         size_mb = sum(p.stat().st_size for p in Path(tmp).glob("*.h5")) / (repeats + 1) / 1e6
     print(f"writer: {25 / (ms / 1e3):.0f} frames/s of 640x480x3 (25-frame iteration in {ms:.1f} ms, "
-          f"{cpu_ms / 25:.1f} ms CPU per frame, deflate level "
-          f"{DEFAULT_DEFLATE_LEVEL}, {size_mb:.1f} MB per file, {25 * 640 * 480 * 3 / 1e6:.1f} MB raw)  "
+          f"{cpu_ms / 25:.1f} ms CPU per frame, frame codec "
+          f"{DEFAULT_FRAME_CODEC}, {size_mb:.1f} MB per file, {25 * 640 * 480 * 3 / 1e6:.1f} MB raw)  "
           f"[target >= 300 frames/s]")
 
 
@@ -138,8 +138,8 @@ def bench_iterations(n: int) -> None:
 
     rig = build_rig(load_rig(), seed=1, garment_id=3, garment_seed=0)
     device_s = [0.0]
-    rig.arm.inner = _Timed(rig.arm.inner, device_s)
-    rig.gripper.inner = _Timed(rig.gripper.inner, device_s)
+    rig.arm._driver = _Timed(rig.arm._driver, device_s)
+    rig.gripper._driver = _Timed(rig.gripper._driver, device_s)
     rig.tactile, rig.depth = _Timed(rig.tactile, device_s), _Timed(rig.depth, device_s)
     with tempfile.TemporaryDirectory() as tmp, Catalog.open(tmp) as catalog, rig:
         catalog.ensure_garment(3, source="sim", sim_seed=0)
