@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from clothcli.learn import ddp
+from clothcli.learn.calibration import calibrate, expected_calibration_error, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
@@ -52,6 +53,8 @@ class ModelEval:
     names: dict[str, str]
     scores: dict[str, list[HeadScore]]  # 'seen' / 'unseen' → one score per head
     grip: dict[str, GripScore] = field(default_factory=dict)
+    temperatures: dict[str, float] = field(default_factory=dict)  # the model's calibration, applied to the scores
+    ece: dict[str, dict[str, float | None]] = field(default_factory=dict)  # set → head → expected calibration error
     unreadable: list[tuple[str, str]] = field(default_factory=list)  # recordings skipped (path, why)
 
     def accuracy(self, set_name: str, key: str) -> float | None:
@@ -61,6 +64,8 @@ class ModelEval:
         doc = asdict(self)
         for set_name in self.scores:
             doc[f"mean_accuracy_{set_name}"] = mean_accuracy(self.scores[set_name])
+            values = [v for v in self.ece.get(set_name, {}).values() if v is not None]
+            doc[f"mean_ece_{set_name}"] = float(np.mean(values)) if values else None
         return doc
 
 
@@ -105,12 +110,15 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
         names = {p.key: p.name for p in schema.properties}
     result = ModelEval(str(path), network, doc["arch"], INPUT_NAME[network], float(doc["trained_s"]),
                        int(doc["epoch"]) + 1, {k: len(v) for k, v in parts.items()}, chance, names, {},
-                       unreadable=prepared.unreadable)
+                       temperatures=temperatures_of(doc), unreadable=prepared.unreadable)
     for set_name, role in SETS.items():
         dataset = make_dataset(network, root, parts[role], prepared.cache, input_hw, False, 0)
         loader = make_loader(dataset, batch, workers if not use_cache else 0, pin_memory=torch_device.type == "cuda")
         probs, targets = predict(model, loader, torch_device, keys)
+        probs = calibrate(probs, result.temperatures)
         result.scores[set_name] = score_all(probs, targets, keys, sizes)
+        result.ece[set_name] = {k: expected_calibration_error(probs[k], targets[:, j]) if len(targets) else None
+                                for j, k in enumerate(keys)}
         if network == "depth":
             result.grip[set_name] = grip_score(probs[keys[0]], targets[:, 0] if len(targets) else targets)
     return result
@@ -137,7 +145,14 @@ def table_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:
         rows.append(["Mean", _fmt(float(np.mean(list(tactile[0].chance.values()))))]
                     + [_fmt(mean_accuracy(e.scores["seen"])) for e in tactile]
                     + [_fmt(mean_accuracy(e.scores["unseen"])) for e in tactile])
+        rows.append(["Calibration error (ECE, mean)", "–"] + [_fmt(mean_ece(e, "seen")) for e in tactile]
+                    + [_fmt(mean_ece(e, "unseen")) for e in tactile])
     return header, rows
+
+
+def mean_ece(e: ModelEval, set_name: str) -> float | None:
+    values = [v for v in e.ece.get(set_name, {}).values() if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def grip_rows(evals: list[ModelEval]) -> tuple[list[str], list[list[str]]]:
