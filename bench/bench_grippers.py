@@ -19,11 +19,11 @@ from pymodbus.framer import FramerType
 from rich.console import Console
 from rich.table import Table
 
-from clothcli.rig.loopback.pty_link import PtyLink
-from clothcli.rig.loopback.robotiq_server import RobotiqModbusServer
-from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.robotiq import Robotiq2F85Gripper
 from clothcli.rig.wsg50 import Wsg50Gripper
+from clothcli.testing.peers.pty_link import PtyLink
+from clothcli.testing.peers.robotiq_server import RobotiqModbusServer
+from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
 
 def _time_reads(gripper, reads: int) -> list[float]:

@@ -37,10 +37,8 @@ class DeviceError(ClothError):
     """A device failed: timeout, dropped connection, protective stop, an error status from the peer."""
 
 
-class NotAvailableError(ClothError):
-    """A command a later release fills in."""
-
-    exit_code = 2
+class DeviceNotConnectedError(DeviceError):
+    """A device was asked to do something before `connect()` (or after `disconnect()` or a dropped link)."""
 
 
 class ModelError(ClothError):

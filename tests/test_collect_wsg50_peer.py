@@ -15,14 +15,14 @@ from clothcli.collect.policies import policy_by_name
 from clothcli.collect.session import SessionCounts, StopRequest, new_plan, run_loop
 from clothcli.errors import SafetyError
 from clothcli.rig.config import DEFAULT_RIG_PATH, parse_rig
-from clothcli.rig.loopback.finger import WorldFinger
-from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.registry import build_rig
 from clothcli.rig.wsg50 import Wsg50Gripper
 from clothcli.rig.wsg50_protocol import Command
 from clothcli.store.catalog import Catalog
 from clothcli.store.check import check_dataset
 from clothcli.store.recording import read_iteration
+from clothcli.testing.peers.finger import WorldFinger
+from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
 HOST = "127.0.0.5"
 GARMENT, SEED, ITERATIONS = 4, 11, 3

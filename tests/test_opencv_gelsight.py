@@ -16,9 +16,9 @@ from clothcli.rig.opencv_gelsight import (
     GelSightConfig,
     OpenCVGelSight,
     load_background,
-    parse_gelsight_config,
     save_background,
 )
+from clothcli.rig.registry import parse_device_config as parse_gelsight_config
 
 H, W = 48, 64
 

@@ -10,7 +10,8 @@ import pytest
 
 from clothcli.errors import DeviceError, RigConfigError
 from clothcli.rig.config import DeviceSpec
-from clothcli.rig.realsense import RealSenseCamera, intrinsics_to_K, parse_realsense_config
+from clothcli.rig.realsense import RealSenseCamera, intrinsics_to_K
+from clothcli.rig.registry import parse_device_config as parse_realsense_config
 from clothcli.rig.replay import depth_counts_to_m
 
 T = np.eye(4).tolist()

@@ -15,11 +15,11 @@ import yaml
 from clothcli.cli.app import run
 from clothcli.rig.check import check_rig
 from clothcli.rig.config import load_rig
-from clothcli.rig.loopback.finger import KinematicFinger
-from clothcli.rig.loopback.robotiq_server import RobotiqModbusServer
-from clothcli.rig.loopback.rtde_peer import PeerProcess
-from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.replay import write_camera_file, write_depth_png
+from clothcli.testing.peers.finger import KinematicFinger
+from clothcli.testing.peers.robotiq_server import RobotiqModbusServer
+from clothcli.testing.peers.rtde_peer import PeerProcess
+from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
 HARDWARE = Path(__file__).resolve().parents[1] / "hardware"
 H, W = 48, 64

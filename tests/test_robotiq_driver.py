@@ -12,11 +12,11 @@ from pymodbus.framer import FramerType
 from clothcli.errors import DeviceError, RigConfigError, SafetyError
 from clothcli.rig import robotiq_protocol as rq
 from clothcli.rig.config import DeviceSpec, parse_rig
-from clothcli.rig.loopback.pty_link import PtyLink
-from clothcli.rig.loopback.robotiq_server import Robotiq2F85Model, RobotiqModbusServer
 from clothcli.rig.registry import RigContext, build_device
 from clothcli.rig.robotiq import Robotiq2F85Gripper
 from clothcli.rig.safety import SafeGripper
+from clothcli.testing.peers.pty_link import PtyLink
+from clothcli.testing.peers.robotiq_server import Robotiq2F85Model, RobotiqModbusServer
 
 HOST = "127.0.0.3"
 LIMITS_2F85 = {"max_width_mm": 85.0, "max_gripper_speed_mm_s": 150.0}

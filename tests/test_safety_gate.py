@@ -17,11 +17,11 @@ import pytest
 
 from clothcli.errors import SafetyError
 from clothcli.rig.config import parse_rig
-from clothcli.rig.loopback.finger import KinematicFinger
-from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.protocols import Pose
 from clothcli.rig.registry import RigContext, build_device
 from clothcli.rig.safety import GripperMotion, SafeArm, SafeGripper
+from clothcli.testing.peers.finger import KinematicFinger
+from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
 MOTIONS = ("move_linear", "move_to", "release", "start_grasp", "home")
 N_RIGS, N_COMMANDS = 6, 120

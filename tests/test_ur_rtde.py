@@ -10,9 +10,9 @@ import pytest
 from clothcli.errors import RigConfigError
 from clothcli.rig.config import DeviceSpec
 from clothcli.rig.protocols import Pose
+from clothcli.rig.registry import parse_device_config as parse_ur_config
 from clothcli.rig.ur_rtde import (
     BaseInWorld,
-    parse_ur_config,
     rotation_from_rotvec,
     tool_tilt_rad,
     topdown_to_ur_pose,

@@ -21,10 +21,10 @@ import yaml
 from clothcli.cli.app import run
 from clothcli.errors import DeviceError
 from clothcli.rig.config import Limits, Workspace
-from clothcli.rig.loopback.rtde_peer import RTDEPeer
 from clothcli.rig.protocols import Pose
 from clothcli.rig.ur_rtde import RECEIVE_VARIABLES, URArm, URConfig, rtde_preflight
 from clothcli.rig.ur_worker import WorkerDied, WorkerTimeout
+from clothcli.testing.peers.rtde_peer import RTDEPeer
 
 TIMEOUT_S = 0.8
 SLACK_S = 8.0  # a child interpreter's start on a loaded 2-core machine, plus the peer's own threads

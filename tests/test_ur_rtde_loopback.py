@@ -18,9 +18,9 @@ import pytest
 
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.rig.config import Limits, Workspace
-from clothcli.rig.loopback.rtde_peer import PeerProcess, RTDEPeer
 from clothcli.rig.protocols import Pose
 from clothcli.rig.ur_rtde import RECEIVE_VARIABLES, BaseInWorld, URArm, URConfig, rtde_preflight
+from clothcli.testing.peers.rtde_peer import PeerProcess, RTDEPeer
 
 START_POSE = "pose 0.1 -0.3 0.3 3.14159265358979 0 0"  # base frame = world frame here, tool down
 WORKSPACE = Workspace((-0.4, 0.4), (-0.35, 0.35), (0.0, 0.4))

@@ -10,12 +10,12 @@ from gripper_rigs import rig_doc
 from clothcli.errors import DeviceError, RigConfigError, SafetyError
 from clothcli.rig import wsg50_protocol as wsg
 from clothcli.rig.config import DeviceSpec, Limits, parse_rig
-from clothcli.rig.loopback.finger import KinematicFinger
-from clothcli.rig.loopback.wsg50_peer import Wsg50Peer
 from clothcli.rig.registry import RigContext, build_device
 from clothcli.rig.safety import SafeGripper
 from clothcli.rig.wsg50 import Wsg50Gripper
 from clothcli.rig.wsg50_protocol import Command, Status
+from clothcli.testing.peers.finger import KinematicFinger
+from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
 HOST = "127.0.0.2"
 

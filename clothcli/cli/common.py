@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from clothcli.errors import ClothError, NotAvailableError
+from clothcli.errors import ClothError
 from clothcli.store.catalog import Catalog
 
 DEFAULT_DATA_DIR = "./clothdata"
@@ -37,10 +37,6 @@ def data_root(ctx: typer.Context) -> Path:
 
 def open_catalog(ctx: typer.Context, create: bool = True) -> Catalog:
     return Catalog.open(data_root(ctx), create=create)
-
-
-def not_yet(what: str) -> None:
-    raise NotAvailableError(f"{what} is not yet available in this version of clothcli")
 
 
 def parse_garment_id(text: str) -> int:

@@ -1,4 +1,5 @@
-"""`clothcli rig check` and `clothcli calibrate gelsight`: check real devices, record a GelSight background."""
+"""`clothcli rig check | drivers | find` and `clothcli calibrate gelsight`: what drivers there are and what each
+device of a rig file takes, what this machine can see, whether a rig's devices work, a GelSight's background."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from rich.table import Table
 from clothcli.cli.common import console
 from clothcli.errors import ClothError, DeviceError
 
-rig_app = typer.Typer(help="Check the devices of a rig file.", no_args_is_help=True)
+rig_app = typer.Typer(help="The drivers, the devices this machine sees, and checking a rig file's devices.",
+                      no_args_is_help=True)
 calibrate_app = typer.Typer(help="Record calibration data of the mounted sensors.", no_args_is_help=True)
 
 RIG_OPTION_HELP = "Rig file (hardware/*.yaml)."
@@ -52,6 +54,64 @@ def check_cmd(
     failed = [r.kind for r in reports if not r.ok]
     if failed:
         raise DeviceError(f"rig check: {len(failed)} of {len(reports)} devices failed ({', '.join(failed)})")
+
+
+@rig_app.command("drivers")
+def drivers_cmd(
+    name: str = typer.Argument(None, help="Only this driver (e.g. wsg50)."),
+    as_yaml: bool = typer.Option(False, "--yaml", help="Print each driver's rig-file block with every field, "
+                                 "its default and its comment, instead of the tables."),
+) -> None:
+    """Every driver a rig file can name (`driver:`), its device kind, and its fields: type, unit, default, meaning."""
+    from clothcli.rig.driver_config import describe_config, yaml_block
+    from clothcli.rig.registry import all_drivers, unloadable_families
+
+    drivers = [d for d in all_drivers() if name is None or d.name == name]
+    if not drivers:
+        known = sorted({d.name for d in all_drivers()})
+        raise ClothError(f"no driver {name!r}; drivers: {', '.join(known)}")
+    for entry in drivers:
+        if as_yaml:
+            console.print(escape(yaml_block(entry.kind, entry.name, entry.config)) + "\n", highlight=False,
+                          soft_wrap=True)
+            continue
+        table = Table(title=f"[bold]{escape(entry.name)}[/] ({entry.kind}): {escape(entry.summary)}",
+                      title_justify="left")
+        for column in ("field", "type", "unit", "default", "meaning"):
+            table.add_column(column, overflow="fold")
+        for row in describe_config(entry.config):
+            table.add_row(row.name, escape(row.type_text), escape(row.unit), escape(row.default_text), escape(row.doc))
+        if not table.rows:
+            table.add_row("(no fields)", "", "", "", "")
+        console.print(table)
+    for family, why in unloadable_families().items() if name is None else ():
+        console.print(f"[yellow]{escape(family)}[/]: cannot be listed here ({escape(why)})")
+
+
+@rig_app.command("find")
+def find_cmd() -> None:
+    """List the cameras, depth cameras and serial ports this machine sees, and how a rig file names each.
+
+    Nothing is opened for streaming and nothing moves."""
+    from clothcli.rig.find import find_all
+
+    searches = find_all()
+    table = Table(title="devices found")
+    for column in ("kind", "address", "name", "details", "in a rig file"):
+        table.add_column(column, overflow="fold")
+    for search in searches:
+        for found in search.found:
+            table.add_row(found.kind, escape(found.address), escape(found.name), escape(found.details),
+                          escape(found.rig_hint))
+    if table.rows:
+        console.print(table)
+    else:
+        console.print("nothing found: no V4L2 camera, no serial port" + "".join(
+            f", no {search.what}" for search in searches if not search.skipped and search.what not in
+            ("V4L2 cameras", "serial ports")))
+    for search in searches:
+        if search.skipped:
+            console.print(f"{search.what}: not searched, {escape(search.skipped)}", highlight=False)
 
 
 @calibrate_app.command("gelsight")

@@ -4,7 +4,8 @@ Every device is built, connected, read and released on its own, so one that fail
 stopped peer, a camera that yields nothing) is one failed report and the others still report. Nothing
 moves unless `move=True`, and then only a small move through the same safety gate the collection uses.
 Without `move`, the arm is opened receive-only where the driver can (ur_rtde: no control interface, no
-URScript upload), so checking a rig can never take control of the robot.
+URScript upload), so checking a rig can never take control of the robot, and a gripper that needs homing
+(activation) is left as it is and the report says so: `collect` homes it when it connects.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from clothcli.errors import ClothError
 from clothcli.rig.config import DEVICE_KINDS, RigConfig
-from clothcli.rig.protocols import Pose
+from clothcli.rig.protocols import DepthCamera, Pose, TactileSensor
 from clothcli.rig.registry import RigContext, build_device
 from clothcli.rig.safety import SafeArm, SafeGripper
 
@@ -104,10 +105,12 @@ def _check_arm(arm: SafeArm, report: DeviceReport, move: bool, n_frames: int) ->
 
 
 def _check_gripper(gripper: SafeGripper, report: DeviceReport, move: bool, n_frames: int) -> None:
-    gripper.connect()
+    gripper.connect(home=move)
     reading = gripper.read()
     report.found.append(f"width {reading.width_mm:.1f} mm, force {reading.force_n:.1f} N"
                         + (", moving" if reading.moving else ""))
+    if gripper.homing_pending:
+        report.found.append("not homed / not activated: collect homes it on connect (the fingers move)")
     if move:
         width = reading.width_mm
         target = width + GRIPPER_TEST_MOVE_MM if width + GRIPPER_TEST_MOVE_MM <= gripper.limits.max_width_mm \
@@ -123,17 +126,17 @@ def _frame_rate_hz(times_s: list[float]) -> float | None:
     return (len(times_s) - 1) / span if span > 0 else None
 
 
-def _check_tactile(sensor: Any, report: DeviceReport, move: bool, n_frames: int) -> None:
+def _check_tactile(sensor: TactileSensor, report: DeviceReport, move: bool, n_frames: int) -> None:
     sensor.connect()
     frames = [sensor.read() for _ in range(max(2, n_frames))]
     height, width = frames[0].image_rgb.shape[:2]
     rate = _frame_rate_hz([f.time_s for f in frames])
-    report.found.append(f"sensor {getattr(sensor, 'sensor_id', '?')}: {width}x{height} RGB frames")
+    report.found.append(f"sensor {sensor.sensor_id}: {width}x{height} RGB frames")
     report.found.append(f"{rate:.1f} fps measured over {len(frames)} frames (rig file: {sensor.fps:g})"
                         if rate else f"{len(frames)} frames")
 
 
-def _check_depth(camera: Any, report: DeviceReport, move: bool, n_frames: int) -> None:
+def _check_depth(camera: DepthCamera, report: DeviceReport, move: bool, n_frames: int) -> None:
     camera.connect()
     frames = [camera.read() for _ in range(max(2, min(n_frames, 3)))]
     depth_m = frames[-1].depth_m

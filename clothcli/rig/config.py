@@ -80,7 +80,10 @@ class RigConfig:
 
     @property
     def is_simulated(self) -> bool:
-        return all(spec.driver == "sim" for spec in self.devices.values())
+        """Every device is of a simulated driver family (its registration says so)."""
+        from clothcli.rig.registry import is_simulated  # the registry imports this module
+
+        return all(is_simulated(spec) for spec in self.devices.values())
 
 
 def load_rig(path: str | Path | None = None) -> RigConfig:
@@ -155,12 +158,20 @@ def parse_rigid_transform(value: Any, where: str) -> np.ndarray:
     return T
 
 
+def parse_host(value: Any, where: str) -> str:
+    """A host name or IP address: a non-empty string without blanks."""
+    if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value):
+        raise RigConfigError(f"{where}: expected a host name or IP address, got {value!r}")
+    return value
+
+
 def _check_device_params(kind: str, params: dict[str, Any], where: str) -> None:
-    """Fields that mean the same for every driver are checked at load time, so a typo never opens a device."""
+    """Fields that mean the same for every driver are checked at load time, so a typo never opens a device
+    (a driver's config checks all of its fields again, and its own, when the rig is built)."""
     for key, value in params.items():
         at = f"{where}: devices.{kind}.{key}"
-        if key == "host" and (not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value)):
-            raise RigConfigError(f"{at}: expected a host name or IP address, got {value!r}")
+        if key == "host":
+            parse_host(value, at)
         if key == "port" and (isinstance(value, bool) or not isinstance(value, int) or not 0 < value < 65536):
             raise RigConfigError(f"{at}: expected a TCP port 1-65535, got {value!r}")
         if key in ("fps", "width", "height", "timeout_s", "frequency_hz"):

@@ -18,8 +18,6 @@ each side and `output_width`/`output_height` area-average what is left to the si
 
 from __future__ import annotations
 
-import queue
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,8 +26,9 @@ import cv2
 import numpy as np
 
 from clothcli.errors import DeviceError
-from clothcli.rig.config import DeviceSpec
-from clothcli.rig.params import DeviceParams
+from clothcli.rig.deadline import DeadlineThread
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import ConfigFieldError, FieldRef, setting
 from clothcli.rig.protocols import DeviceInfo, TactileFrame
 from clothcli.rig.registry import RigContext, register
 from clothcli.store import durable
@@ -39,61 +38,59 @@ cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
+SOURCE_EXPECTED = "expected a camera index, /dev/video* path, video file or folder"
+
+
+def _read_source(value: object, ref: FieldRef) -> str | int:
+    """A V4L2 index (int), a /dev path as given, or a file or folder relative to the rig file."""
+    if isinstance(value, bool) or not isinstance(value, (int, str)) or value == "":
+        raise ref.error(f"{SOURCE_EXPECTED}, got {value!r}")
+    if isinstance(value, int):
+        if value < 0:
+            raise ref.error(f"must be >= 0, got {value!r}")
+        return value
+    return value if value.startswith("/dev/") else str(ref.resolve(value))
+
+
+def _read_fourcc(value: object, ref: FieldRef) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or len(value) != 4 or not value.isascii():
+        raise ref.error(f"expected four characters such as MJPG or YUYV, got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class GelSightConfig:
-    source: str | int  # V4L2 index, /dev/video* path, video file, or folder of frames
-    sensor_id: str = "gelsight"
-    width: int | None = None  # pixels; requested from a camera, checked for every source
-    height: int | None = None
-    fps: float = 30.0  # frames per second: requested from a camera, the pace of a file or folder
-    warmup_frames: int = 10  # discarded after opening
-    timeout_s: float = 2.0  # longest wait for one frame
-    realtime: bool = True  # pace files and folders to fps
-    loop: bool = True  # restart files and folders at their end
-    background: Path | None = None  # the no-contact frame (PNG) from `clothcli calibrate gelsight`
-    fourcc: str | None = None  # camera stream format asked of V4L2 (e.g. MJPG), before the size
-    crop_fraction: float = 0.0  # of the width and of the height, cut off each side before anything else
-    output_width: int | None = None  # recorded frame size after the crop (area-averaged); None: as cropped
-    output_height: int | None = None
+    """A GelSight's camera (Fingertip GelSight, GelSight Mini: UVC) through OpenCV, or a video file or frames."""
 
+    source: str | int = setting(doc="V4L2 index, /dev/video* path, video file, or folder of frames",
+                                read=_read_source, type_text="int | path", missing=SOURCE_EXPECTED,
+                                example="/dev/video0")
+    sensor_id: str = setting("gelsight", doc="the elastomer in use: change it whenever the gel is replaced")
+    width: int | None = setting(None, unit="px", doc="frame width asked of a camera, checked for every source",
+                                minimum=1, example=640)
+    height: int | None = setting(None, unit="px", doc="frame height, as width", minimum=1, example=480)
+    fps: float = setting(30.0, unit="Hz", doc="frame rate asked of a camera; the pace of a file or folder",
+                         positive=True)
+    warmup_frames: int = setting(10, doc="frames discarded after opening (auto exposure settles)", minimum=0)
+    timeout_s: float = setting(2.0, unit="s", doc="longest wait for one frame", positive=True)
+    realtime: bool = setting(True, doc="pace files and folders to fps")
+    loop: bool = setting(True, doc="restart files and folders at their end")
+    background: Path | None = setting(None, doc="the no-contact frame (PNG) `clothcli calibrate gelsight` writes",
+                                      example="calibration/gelsight_background.png")
+    fourcc: str | None = setting(None, doc="stream format asked of V4L2 before the size", read=_read_fourcc,
+                                 type_text="str | null", example="MJPG")
+    crop_fraction: float = setting(0.0, doc="of width and height, cut off each side before anything else",
+                                   minimum=0.0, below=0.5)
+    output_width: int | None = setting(None, unit="px", doc="recorded width after the crop (area-averaged)",
+                                       minimum=1, example=320)
+    output_height: int | None = setting(None, unit="px", doc="recorded height, with output_width", minimum=1,
+                                        example=240)
 
-class _Worker:
-    """One daemon thread that runs blocking OpenCV calls, so the caller can give up after a timeout.
-
-    A daemon thread (not a ThreadPoolExecutor, whose threads are joined at exit) so that a device stuck
-    in the kernel can never keep the process from exiting.
-    """
-
-    def __init__(self, name: str):
-        self._jobs: queue.Queue = queue.Queue()
-        threading.Thread(target=self._run, name=name, daemon=True).start()
-
-    def _run(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            fn, box, done = job
-            try:
-                box.append((True, fn()))
-            except BaseException as exc:  # noqa: BLE001 - handed back to the caller
-                box.append((False, exc))
-            done.set()
-
-    def call(self, fn, timeout_s: float) -> tuple[bool, object]:
-        """(finished, result); finished is False when fn is still running after timeout_s."""
-        box: list = []
-        done = threading.Event()
-        self._jobs.put((fn, box, done))
-        if not done.wait(timeout_s):
-            return False, None
-        ok, value = box[0]
-        if not ok:
-            raise value
-        return True, value
-
-    def close(self) -> None:
-        self._jobs.put(None)
+    def validate(self) -> None:
+        if (self.output_width is None) != (self.output_height is None):
+            raise ConfigFieldError("output_width", "give output_width and output_height together")
 
 
 class _FolderSource:
@@ -157,57 +154,56 @@ class _CaptureSource:
         self.capture.release()
 
 
-class OpenCVGelSight:
+class OpenCVGelSight(DeviceDriver):
     """TactileSensor over OpenCV. connect() opens and warms up; read() gives RGB frames at the sensor's rate."""
 
     def __init__(self, config: GelSightConfig):
-        self.config = config
+        super().__init__(config)
         self.sensor_id = config.sensor_id
         self.fps = config.fps
         self._source: _FolderSource | _CaptureSource | None = None
-        self._worker: _Worker | None = None
+        self._worker: DeadlineThread | None = None
         self._frames_read = 0
         self._t0 = 0.0
         self.frame_shape: tuple[int, int] | None = None  # as recorded (after crop and resize)
         self.source_shape: tuple[int, int] | None = None  # as the source delivers it
         self.background_rgb: np.ndarray | None = None
 
-    def _describe(self) -> str:
+    @property
+    def where(self) -> str:
         return f"GelSight {self.sensor_id} ({self.config.source!r})"
 
-    def connect(self) -> None:
-        if self._source is not None:
-            return
+    @property
+    def is_connected(self) -> bool:
+        return self._source is not None
+
+    def _open(self) -> None:
         source = self.config.source
         if isinstance(source, str) and not source.startswith("/dev/") and not Path(source).exists():
-            raise DeviceError(f"{self._describe()}: no such file, folder or device")
-        self._worker = _Worker(f"gelsight-{self.sensor_id}")
-        try:
-            if isinstance(source, str) and Path(source).is_dir():
-                self._source = _FolderSource(Path(source))
-            else:
-                describe = self._describe()
-                self._source = self._call(lambda: _CaptureSource(source, self.config, describe), "opening the source")
-            self._t0 = time.monotonic()
+            raise DeviceError(f"{self.where}: no such file, folder or device")
+        self._worker = DeadlineThread(f"gelsight-{self.sensor_id}")
+        if isinstance(source, str) and Path(source).is_dir():
+            self._source = _FolderSource(Path(source))
+        else:
+            where = self.where
+            self._source = self._call(lambda: _CaptureSource(source, self.config, where), "opening the source")
+        self._t0 = time.monotonic()
+        first = self._grab_bgr(allow_rewind=False)
+        for _ in range(self.config.warmup_frames if self._source.live else 0):
             first = self._grab_bgr(allow_rewind=False)
-            for _ in range(self.config.warmup_frames if self._source.live else 0):
-                first = self._grab_bgr(allow_rewind=False)
-            self._check_size(first)
-            if not self._source.live:
-                self._source.rewind()  # a file's first frame is data, not warm-up
-            self._frames_read = 0
-            self._t0 = time.monotonic()
-            if self.config.background is not None:
-                self.background_rgb = load_background(self.config.background, self.frame_shape)
-        except BaseException:
-            self.disconnect()
-            raise
+        self._check_size(first)
+        if not self._source.live:
+            self._source.rewind()  # a file's first frame is data, not warm-up
+        self._frames_read = 0
+        self._t0 = time.monotonic()
+        if self.config.background is not None:
+            self.background_rgb = load_background(self.config.background, self.frame_shape)
 
     def _call(self, fn, what: str):
         """Run fn on the worker thread; a call that outlasts timeout_s is a DeviceError, not a hang."""
         finished, value = self._worker.call(fn, self.config.timeout_s)
         if not finished:
-            raise DeviceError(f"{self._describe()}: no frame within {self.config.timeout_s:g} s ({what})")
+            raise DeviceError(f"{self.where}: no frame within {self.config.timeout_s:g} s ({what})")
         return value
 
     def _grab_bgr(self, allow_rewind: bool = True) -> np.ndarray:
@@ -216,7 +212,7 @@ class OpenCVGelSight:
             self._source.rewind()
             image = self._call(self._source.grab, "reading a frame")
         if image is None:
-            raise DeviceError(f"{self._describe()}: the source yielded no frame"
+            raise DeviceError(f"{self.where}: the source yielded no frame"
                               + ("" if self._frames_read else " (empty, unreadable, or not a video)"))
         return image
 
@@ -224,7 +220,7 @@ class OpenCVGelSight:
         height, width = image.shape[:2]
         want_w, want_h = self.config.width, self.config.height
         if (want_w and want_w != width) or (want_h and want_h != height):
-            raise DeviceError(f"{self._describe()}: delivers {width}x{height} frames, the rig file asks for "
+            raise DeviceError(f"{self.where}: delivers {width}x{height} frames, the rig file asks for "
                               f"{want_w}x{want_h}")
         self.source_shape = (height, width)
         self.frame_shape = self._shaped(image).shape[:2]
@@ -242,7 +238,7 @@ class OpenCVGelSight:
 
     def read(self) -> TactileFrame:
         if self._source is None:
-            raise DeviceError(f"{self._describe()}: not connected")
+            raise self.not_connected()
         if not self._source.live and self.config.realtime:
             due = self._t0 + self._frames_read / self.fps
             delay = due - time.monotonic()
@@ -250,7 +246,7 @@ class OpenCVGelSight:
                 time.sleep(delay)
         image = self._grab_bgr()
         if image.shape[:2] != self.source_shape:
-            raise DeviceError(f"{self._describe()}: frame size changed to {image.shape[1]}x{image.shape[0]}")
+            raise DeviceError(f"{self.where}: frame size changed to {image.shape[1]}x{image.shape[0]}")
         image = self._shaped(image)
         self._frames_read += 1
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
@@ -261,7 +257,7 @@ class OpenCVGelSight:
         frames = [self.read().image_rgb.astype(np.float32) for _ in range(max(1, n_frames))]
         return np.clip(np.rint(np.mean(frames, axis=0)), 0, 255).astype(np.uint8)
 
-    def disconnect(self) -> None:
+    def _drop(self) -> None:
         source, worker, self._source, self._worker = self._source, self._worker, None, None
         if worker is not None:
             if source is not None:
@@ -281,13 +277,6 @@ class OpenCVGelSight:
         details["background"] = str(self.config.background) if self.background_rgb is not None else "none"
         return DeviceInfo(kind="tactile", driver="opencv", model="GelSight (OpenCV)",
                           version=f"OpenCV {cv2.__version__}", details=details)
-
-    def __enter__(self) -> OpenCVGelSight:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
 
 def load_background(path: Path, frame_hw: tuple[int, int] | None) -> np.ndarray:
@@ -309,55 +298,6 @@ def save_background(path: Path, background_rgb: np.ndarray) -> None:
     durable.write_bytes(path, png.tobytes())
 
 
-def parse_gelsight_config(spec: DeviceSpec, rig_path: str) -> GelSightConfig:
-    allowed = ("source", "sensor_id", "width", "height", "fps", "warmup_frames", "timeout_s", "realtime", "loop",
-               "background", "fourcc", "crop_fraction", "output_width", "output_height")
-    params = DeviceParams(spec, rig_path, allowed)
-    raw = spec.params.get("source")
-    if isinstance(raw, bool) or not isinstance(raw, (int, str)) or raw == "":
-        raise params.error("source", f"expected a camera index, /dev/video* path, video file or folder, got {raw!r}")
-    if isinstance(raw, int):
-        source: str | int = params.integer("source", minimum=0)
-    elif raw.startswith("/dev/"):
-        source = raw
-    else:
-        source = str(params.path("source"))
-    return GelSightConfig(
-        source=source,
-        sensor_id=params.text("sensor_id", "gelsight"),
-        width=params.integer("width", minimum=1) if params.has("width") else None,
-        height=params.integer("height", minimum=1) if params.has("height") else None,
-        fps=params.number("fps", 30.0, positive=True),
-        warmup_frames=params.integer("warmup_frames", 10, minimum=0),
-        timeout_s=params.number("timeout_s", 2.0, positive=True),
-        realtime=params.flag("realtime", True),
-        loop=params.flag("loop", True),
-        background=params.path("background") if params.has("background") else None,
-        fourcc=_fourcc(params),
-        crop_fraction=_crop_fraction(params),
-        output_width=params.integer("output_width", minimum=1) if params.has("output_width") else None,
-        output_height=params.integer("output_height", minimum=1) if params.has("output_height") else None,
-    )
-
-
-def _fourcc(params: DeviceParams) -> str | None:
-    if not params.has("fourcc"):
-        return None
-    code = params.text("fourcc")
-    if len(code) != 4 or not code.isascii():
-        raise params.error("fourcc", f"expected four characters such as MJPG or YUYV, got {code!r}")
-    return code
-
-
-def _crop_fraction(params: DeviceParams) -> float:
-    if params.has("output_width") != params.has("output_height"):
-        raise params.error("output_width", "give output_width and output_height together")
-    fraction = params.number("crop_fraction", 0.0, minimum=0.0)
-    if fraction >= 0.5:
-        raise params.error("crop_fraction", f"must be below 0.5 (a fraction cut off each side), got {fraction:g}")
-    return fraction
-
-
-@register("tactile", "opencv")
-def build_opencv_gelsight(spec: DeviceSpec, context: RigContext) -> OpenCVGelSight:
-    return OpenCVGelSight(parse_gelsight_config(spec, context.config.path))
+@register("tactile", "opencv", GelSightConfig)
+def build_opencv_gelsight(config: GelSightConfig, context: RigContext) -> OpenCVGelSight:
+    return OpenCVGelSight(config)

@@ -74,8 +74,24 @@ class DeviceInfo:
     details: dict[str, object] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class GripperMotion:
+    """The worst case of a motion the driver makes by itself (homing): widest opening, speed, force (None:
+    the motion pushes on nothing the driver can set)."""
+
+    width_mm: float
+    speed_mm_s: float
+    force_n: float | None = None
+
+
 @runtime_checkable
 class Device(Protocol):
+    """What every device does. `connect` moves nothing (a gripper's homing is run by the safety gate after it)
+    and, like `disconnect`, may be called again; any other call on a device that is not connected raises
+    DeviceNotConnectedError (clothcli.errors), one line naming the device."""
+
+    @property
+    def is_connected(self) -> bool: ...
     def connect(self) -> None: ...
     def disconnect(self) -> None: ...
     def info(self) -> DeviceInfo: ...
@@ -89,11 +105,26 @@ class Arm(Device, Protocol):
         ...
 
     def stop(self) -> None: ...
-    def state(self) -> ArmState: ...
+    def state(self) -> ArmState:
+        """Never raises for a lost or closed connection: that is ArmState(connected=False, mode="disconnected")."""
+        ...
 
 
 @runtime_checkable
 class Gripper(Device, Protocol):
+    """A parallel gripper. A driver whose gripper must be homed (referenced, activated) before it moves sets
+    `homing_pending` once connected; the safety gate then homes it (checking `homing_motion`)."""
+
+    @property
+    def homing_motion(self) -> GripperMotion:
+        """What `home()` does at worst, for the safety gate (a driver that cannot say refuses homing)."""
+        ...
+
+    @property
+    def move_force_n(self) -> float | None:
+        """The force the fingers push with during a plain move or release (None: position control only)."""
+        ...
+
     def home(self) -> None: ...
     def move_to(self, width_mm: float, speed_mm_s: float) -> None:
         """Blocking pre-position to an opening width."""
@@ -110,8 +141,8 @@ class Gripper(Device, Protocol):
 
 @runtime_checkable
 class TactileSensor(Device, Protocol):
-    sensor_id: str
-    fps: float
+    sensor_id: str  # the elastomer in use (recorded with every iteration)
+    fps: float  # frames per second the sensor delivers
 
     def read(self) -> TactileFrame:
         """The next frame; blocks until it is there (at most one frame period plus a timeout)."""
@@ -120,4 +151,6 @@ class TactileSensor(Device, Protocol):
 
 @runtime_checkable
 class DepthCamera(Device, Protocol):
-    def read(self) -> DepthFrame: ...
+    def read(self) -> DepthFrame:
+        """The next depth frame in metres (NaN where the camera has no reading), with the camera's K and pose."""
+        ...

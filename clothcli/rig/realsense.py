@@ -18,26 +18,31 @@ from typing import Any
 
 import numpy as np
 
-from clothcli.errors import DeviceError, RigConfigError
-from clothcli.rig.config import DeviceSpec
-from clothcli.rig.params import DeviceParams
+from clothcli.errors import DeviceError
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import RIGID, read_serial_number, setting
 from clothcli.rig.protocols import DepthFrame, DeviceInfo
-from clothcli.rig.registry import RigContext, register
+from clothcli.rig.registry import RigContext, missing_extra, register
 from clothcli.rig.replay import depth_counts_to_m
 
-MISSING_EXTRA = "devices.depth: driver 'realsense' needs the optional extra: pip install 'clothcli[realsense]'"
+T_EXAMPLE = [[1.0, 0.0, 0.0, 0.0], [0.0, -0.91706, 0.398749, -0.34785], [0.0, -0.398749, -0.91706, 0.8],
+             [0.0, 0.0, 0.0, 1.0]]
 
 
 @dataclass(frozen=True)
 class RealSenseConfig:
-    T_cam_to_world: np.ndarray  # (4, 4) metres, from the extrinsic calibration
-    serial: str | None = None  # which camera, when several are plugged in
-    width: int = 640  # depth stream, pixels
-    height: int = 480
-    fps: int = 30  # frames per second
-    rgb: bool = False  # also stream colour, aligned to depth
-    warmup_frames: int = 15  # discarded after start (auto exposure)
-    timeout_s: float = 2.0  # longest wait for one frame
+    """Intel RealSense depth camera (D400 series) through pyrealsense2; needs the extra clothcli[realsense]."""
+
+    T_cam_to_world: np.ndarray = setting(doc="camera (OpenCV axes) to world, from your extrinsic calibration",
+                                         unit="m", matrix=RIGID, example=T_EXAMPLE)
+    serial: str | None = setting(None, doc="which camera, when several are plugged in (`rig find` lists them)",
+                                 read=read_serial_number, type_text="str | null", example="000000000000")
+    width: int = setting(640, unit="px", doc="depth stream width", minimum=1)
+    height: int = setting(480, unit="px", doc="depth stream height", minimum=1)
+    fps: int = setting(30, unit="Hz", doc="frame rate", minimum=1)
+    rgb: bool = setting(False, doc="also stream colour, aligned to the depth image")
+    warmup_frames: int = setting(15, doc="frames discarded after start (auto exposure settles)", minimum=0)
+    timeout_s: float = setting(2.0, unit="s", doc="longest wait for one frame", positive=True)
 
 
 def intrinsics_to_K(intrinsics: Any) -> np.ndarray:
@@ -45,9 +50,10 @@ def intrinsics_to_K(intrinsics: Any) -> np.ndarray:
     return np.array([[intrinsics.fx, 0.0, intrinsics.ppx], [0.0, intrinsics.fy, intrinsics.ppy], [0.0, 0.0, 1.0]])
 
 
-class RealSenseCamera:
+class RealSenseCamera(DeviceDriver):
     def __init__(self, config: RealSenseConfig, rs_module: Any):
-        self.config, self.rs = config, rs_module
+        super().__init__(config)
+        self.rs = rs_module
         self._pipeline: Any = None
         self._align: Any = None
         self.K: np.ndarray | None = None
@@ -55,9 +61,15 @@ class RealSenseCamera:
         self._device_info: dict[str, str] = {}
         self._t0 = 0.0
 
-    def connect(self) -> None:
-        if self._pipeline is not None:
-            return
+    @property
+    def where(self) -> str:
+        return f"RealSense {self.config.serial}" if self.config.serial else "RealSense"
+
+    @property
+    def is_connected(self) -> bool:
+        return self._pipeline is not None
+
+    def _open(self) -> None:
         rs, cfg = self.rs, self.config
         devices = list(rs.context().query_devices())
         if not devices:
@@ -75,21 +87,17 @@ class RealSenseCamera:
             raise DeviceError(f"RealSense {cfg.serial or ''}: cannot start {cfg.width}x{cfg.height} depth at "
                               f"{cfg.fps} fps ({exc})") from None
         self._pipeline = pipeline
-        try:
-            device = profile.get_device()
-            self.depth_scale_m = float(device.first_depth_sensor().get_depth_scale())
-            stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
-            self.K = intrinsics_to_K(stream.get_intrinsics())
-            self._device_info = {key: device.get_info(getattr(rs.camera_info, key))
-                                 for key in ("name", "serial_number", "firmware_version")
-                                 if device.supports(getattr(rs.camera_info, key))}
-            self._align = rs.align(rs.stream.depth) if cfg.rgb else None
-            for _ in range(cfg.warmup_frames):
-                self._frames()
-            self._t0 = time.monotonic()
-        except BaseException:
-            self.disconnect()
-            raise
+        device = profile.get_device()
+        self.depth_scale_m = float(device.first_depth_sensor().get_depth_scale())
+        stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+        self.K = intrinsics_to_K(stream.get_intrinsics())
+        self._device_info = {key: device.get_info(getattr(rs.camera_info, key))
+                             for key in ("name", "serial_number", "firmware_version")
+                             if device.supports(getattr(rs.camera_info, key))}
+        self._align = rs.align(rs.stream.depth) if cfg.rgb else None
+        for _ in range(cfg.warmup_frames):
+            self._frames()
+        self._t0 = time.monotonic()
 
     def _frames(self) -> Any:
         try:
@@ -100,7 +108,7 @@ class RealSenseCamera:
 
     def read(self) -> DepthFrame:
         if self._pipeline is None:
-            raise DeviceError("RealSense: not connected")
+            raise self.not_connected()
         frames = self._frames()
         depth = frames.get_depth_frame()
         counts = np.asanyarray(depth.get_data()).copy()
@@ -112,7 +120,7 @@ class RealSenseCamera:
                           T_cam_to_world=self.config.T_cam_to_world.copy(), rgb=rgb,
                           time_s=time.monotonic() - self._t0)
 
-    def disconnect(self) -> None:
+    def _drop(self) -> None:
         pipeline, self._pipeline = self._pipeline, None
         if pipeline is not None:
             try:
@@ -128,37 +136,11 @@ class RealSenseCamera:
                                    "depth_scale_m": self.depth_scale_m,
                                    "size": f"{self.config.width}x{self.config.height}", "fps": self.config.fps})
 
-    def __enter__(self) -> RealSenseCamera:
-        self.connect()
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
-
-
-def parse_realsense_config(spec: DeviceSpec, rig_path: str) -> RealSenseConfig:
-    params = DeviceParams(spec, rig_path, ("T_cam_to_world", "serial", "width", "height", "fps", "rgb",
-                                           "warmup_frames", "timeout_s"))
-    serial = spec.params.get("serial")
-    if serial is not None and not isinstance(serial, (str, int)):
-        raise params.error("serial", f"expected the camera's serial number, got {serial!r}")
-    return RealSenseConfig(
-        T_cam_to_world=params.rigid_transform("T_cam_to_world"),
-        serial=str(serial) if serial is not None else None,
-        width=params.integer("width", 640, minimum=1),
-        height=params.integer("height", 480, minimum=1),
-        fps=params.integer("fps", 30, minimum=1),
-        rgb=params.flag("rgb", False),
-        warmup_frames=params.integer("warmup_frames", 15, minimum=0),
-        timeout_s=params.number("timeout_s", 2.0, positive=True),
-    )
-
-
-@register("depth", "realsense")
-def build_realsense(spec: DeviceSpec, context: RigContext) -> RealSenseCamera:
-    config = parse_realsense_config(spec, context.config.path)
+@register("depth", "realsense", RealSenseConfig)
+def build_realsense(config: RealSenseConfig, context: RigContext) -> RealSenseCamera:
     try:
         import pyrealsense2 as rs
     except ImportError:
-        raise RigConfigError(MISSING_EXTRA) from None
+        raise missing_extra("depth", "realsense", "realsense") from None
     return RealSenseCamera(config, rs)

@@ -24,8 +24,9 @@ import numpy as np
 import yaml
 
 from clothcli.errors import DeviceError, RigConfigError
-from clothcli.rig.config import DeviceSpec, parse_intrinsics, parse_rigid_transform
-from clothcli.rig.params import DeviceParams
+from clothcli.rig.config import parse_intrinsics, parse_rigid_transform
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import INTRINSICS, RIGID, ConfigFieldError, setting
 from clothcli.rig.protocols import DepthFrame, DeviceInfo
 from clothcli.rig.registry import RigContext, register
 
@@ -102,14 +103,40 @@ def load_depth_frame(path: Path, depth_unit_m: float) -> np.ndarray:
     return depth_counts_to_m(counts, depth_unit_m)
 
 
-class ReplayDepthCamera:
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Recorded depth frames (16-bit PNG in mm, or .npy in m) replayed, or a folder a recorder keeps writing."""
+
+    frames: Path = setting(doc="the folder of frames, relative to the rig file", example="kinect2/depth")
+    camera: Path | None = setting(None, doc="camera.yaml / camera.json with K and T_cam_to_world (default: the "
+                                  "one beside the frames)", example="kinect2/camera.yaml")
+    K: np.ndarray | None = setting(None, unit="px", doc="intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], "
+                                   "instead of a camera file", matrix=INTRINSICS)
+    T_cam_to_world: np.ndarray | None = setting(None, unit="m", doc="camera to world, with K", matrix=RIGID)
+    depth_unit_m: float = setting(DEFAULT_DEPTH_UNIT_M, unit="m", doc="metres per PNG count, with K (a camera "
+                                  "file gives its own)", positive=True)
+    loop: bool = setting(True, doc="start again after the last frame")
+    latest: bool = setting(False, doc="follow a recorder: each read takes the newest frame")
+    max_age_s: float = setting(2.0, unit="s", doc="with latest: refuse a newest frame older than this",
+                               positive=True)
+
+    def validate(self) -> None:
+        if not self.frames.is_dir():
+            raise ConfigFieldError("frames", f"no such folder {self.frames}")
+        if self.camera is not None and (self.K is not None or self.T_cam_to_world is not None):
+            raise ConfigFieldError("camera", "give either a camera file or K / T_cam_to_world, not both")
+        for given, other in (("K", "T_cam_to_world"), ("T_cam_to_world", "K")):
+            if getattr(self, given) is not None and getattr(self, other) is None:
+                raise ConfigFieldError(other, f"missing (driver 'replay' needs it with {given})")
+
+
+class ReplayDepthCamera(DeviceDriver):
     """DepthCamera over a folder of recorded frames; loops unless `loop: false`."""
 
-    def __init__(self, folder: Path, camera: CameraModel, loop: bool = True, latest: bool = False,
-                 max_age_s: float = 2.0):
-        self.folder, self.camera, self.loop = folder, camera, loop
-        self.latest, self.max_age_s = latest, max_age_s
-        self.live = latest  # a replay is paced by nothing; a followed recorder is a live camera
+    def __init__(self, config: ReplayConfig, camera: CameraModel):
+        super().__init__(config)
+        self.folder, self.camera = config.frames, camera
+        self.live = config.latest  # a replay is paced by nothing; a followed recorder is a live camera
         self._files: list[Path] = []
         self._index = 0
         self._t0 = 0.0
@@ -118,7 +145,13 @@ class ReplayDepthCamera:
     def _scan(self) -> list[Path]:
         return sorted(p for p in self.folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
 
-    def connect(self) -> None:
+    where = "replay depth"
+
+    @property
+    def is_connected(self) -> bool:
+        return bool(self._files)
+
+    def _open(self) -> None:
         if not self.folder.is_dir():
             raise DeviceError(f"replay depth: no such folder {self.folder}")
         self._files = self._scan()
@@ -126,12 +159,12 @@ class ReplayDepthCamera:
             raise DeviceError(f"replay depth: {self.folder} holds no .png or .npy depth frames")
         self._index, self._t0, self._shape = 0, time.monotonic(), None
 
-    def disconnect(self) -> None:
+    def _drop(self) -> None:
         self._files = []
 
     def read(self) -> DepthFrame:
         if not self._files:
-            raise DeviceError("replay depth: not connected")
+            raise self.not_connected()
         path = self._newest() if self.latest else self._next()
         return self._finish(path, load_depth_frame(path, self.camera.depth_unit_m))
 
@@ -168,40 +201,23 @@ class ReplayDepthCamera:
                           details={"folder": str(self.folder), "frames": len(self._files),
                                    "depth_unit_m": self.camera.depth_unit_m})
 
-    def __enter__(self) -> ReplayDepthCamera:
-        self.connect()
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
-
-
-def camera_for(params: DeviceParams, folder: Path) -> CameraModel:
-    inline = params.has("K") or params.has("T_cam_to_world")
-    beside = next((folder / name for name in CAMERA_FILES if (folder / name).is_file()), None)
-    if params.has("camera"):
-        if inline:
-            raise params.error("camera", "give either a camera file or K / T_cam_to_world, not both")
-        return read_camera_file(params.path("camera"))
-    if inline:
+def camera_for(config: ReplayConfig) -> CameraModel:
+    """The camera that took the frames: a camera file named in the rig file, K / T in the rig file, or the
+    camera file beside the frames (two of these at once are refused rather than one silently picked)."""
+    beside = next((config.frames / name for name in CAMERA_FILES if (config.frames / name).is_file()), None)
+    if config.camera is not None:
+        return read_camera_file(config.camera)
+    if config.K is not None:
         if beside is not None:
-            raise params.error("K", f"the rig file gives K / T_cam_to_world and {beside} does too; keep one")
-        unit = params.number("depth_unit_m", DEFAULT_DEPTH_UNIT_M, positive=True)
-        return CameraModel(params.intrinsics("K"), params.rigid_transform("T_cam_to_world"), unit)
+            raise ConfigFieldError("K", f"the rig file gives K / T_cam_to_world and {beside} does too; keep one")
+        return CameraModel(config.K, config.T_cam_to_world, config.depth_unit_m)
     if beside is None:
-        raise params.error("frames", f"no camera.yaml / camera.json beside the frames in {folder}, and no "
-                                     f"K / T_cam_to_world in the rig file")
+        raise ConfigFieldError("frames", f"no camera.yaml / camera.json beside the frames in {config.frames}, and "
+                                         "no K / T_cam_to_world in the rig file")
     return read_camera_file(beside)
 
 
-@register("depth", "replay")
-def build_replay_depth(spec: DeviceSpec, context: RigContext) -> ReplayDepthCamera:
-    params = DeviceParams(spec, context.config.path,
-                          ("frames", "camera", "K", "T_cam_to_world", "depth_unit_m", "loop", "latest",
-                                                   "max_age_s"))
-    folder = params.path("frames")
-    if not folder.is_dir():
-        raise params.error("frames", f"no such folder {folder}")
-    return ReplayDepthCamera(folder, camera_for(params, folder), loop=params.flag("loop", True),
-                             latest=params.flag("latest", False),
-                             max_age_s=params.number("max_age_s", 2.0, positive=True))
+@register("depth", "replay", ReplayConfig)
+def build_replay_depth(config: ReplayConfig, context: RigContext) -> ReplayDepthCamera:
+    return ReplayDepthCamera(config, camera_for(config))

@@ -1,15 +1,12 @@
-"""Robotiq 2F-85 through Modbus with pymodbus (`driver: robotiq`): Modbus RTU on its serial line, or Modbus TCP.
-
-Rig file fields: `transport` (rtu | tcp, default rtu), for rtu `serial` (e.g. /dev/ttyUSB0) and `baudrate`
-(115200); for tcp `host` and `port` (502) - the 2F-85 itself speaks RTU, Modbus TCP reaches it through a
-gateway or the Robotiq controller; `device_id` (9), `timeout_s` (0.5, per request), `retries` (1),
-`activation_timeout_s` (10), `motion_timeout_s` (10), `move_force_n` (20, the force of plain moves),
-and the calibration: `stroke_mm` (85), `position_open` (3), `position_closed` (230), `force_per_ma_n` (0.4).
+"""Robotiq 2F-85 through Modbus with pymodbus (`driver: robotiq`; fields: RobotiqConfig): Modbus RTU on its
+serial line, or Modbus TCP (the 2F-85 itself speaks RTU; TCP reaches it through a gateway or its controller).
 
 The gripper reports motor current, not force: `force_n` in a reading is the current times `force_per_ma_n`,
 an estimate to calibrate on the rig. It closes at 20-150 mm/s with 20-235 N: a slower closure or a lower force
 is refused before anything is sent (the paper's 4 mm/s closure is not possible with this gripper).
-connect() moves nothing; home() runs the activation (the fingers open and close fully to calibrate).
+connect() moves nothing; home() runs the activation (the fingers open and close fully to calibrate), which a
+2F-85 needs before any motion: with `home_on_connect` (default) the safety gate runs it right after connecting
+a gripper that is not activated.
 
 Status you can trust. The status registers may lag the command registers (a real gripper's take ~20 ms), so
 a status read right after a command can still describe the previous one. The driver therefore waits for
@@ -21,11 +18,12 @@ the new goto (gOBJ is valid only then, the manual says); an activation first wai
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
@@ -34,73 +32,104 @@ from pymodbus.framer import FramerType
 
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.rig import robotiq_protocol as rq
-from clothcli.rig.params import DeviceParams
-from clothcli.rig.protocols import DeviceInfo, GripperReading
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import ConfigFieldError, setting
+from clothcli.rig.protocols import DeviceInfo, GripperMotion, GripperReading
 from clothcli.rig.registry import register
-from clothcli.rig.safety import GripperMotion
 
 # pymodbus reports link trouble on its logger as well; the driver raises one DeviceError line instead, so its
 # messages only show where the application configured logging (no lastResort printing to stderr).
 logging.getLogger("pymodbus.logging").addHandler(logging.NullHandler())
 
-FIELDS = ("transport", "host", "port", "serial", "baudrate", "device_id", "timeout_s", "retries",
-          "activation_timeout_s", "motion_timeout_s", "move_force_n", "stroke_mm", "position_open",
-          "position_closed", "force_per_ma_n", "poll_interval_s")
 CLOSED_POSITION_REQUEST = 255  # a grasp asks for fully closed and stops on the object
 
 
-class Robotiq2F85Gripper:
-    def __init__(self, make_client: Callable[[], Any], where: str, device_id: int = rq.DEFAULT_DEVICE_ID,
-                 calibration: rq.Calibration = rq.Calibration(), activation_timeout_s: float = 10.0,
-                 motion_timeout_s: float = 10.0, move_force_n: float = 20.0, poll_interval_s: float = 0.01,
-                 clock_s: Callable[[], float] = time.monotonic):
-        self._make_client = make_client
-        self.where, self.device_id, self.cal = where, device_id, calibration
-        self.activation_timeout_s, self.motion_timeout_s = activation_timeout_s, motion_timeout_s
-        self.move_force_n, self.poll_interval_s = move_force_n, poll_interval_s
+class Transport(enum.Enum):
+    RTU = "rtu"
+    TCP = "tcp"
+
+
+@dataclass(frozen=True)
+class RobotiqConfig:
+    """Robotiq 2F-85 adaptive gripper, Modbus RTU on its RS-485 line or Modbus TCP through a gateway."""
+
+    transport: Transport = setting(Transport.RTU, doc="rtu: the gripper's serial line; tcp: a Modbus TCP gateway")
+    host: str | None = setting(None, doc="the gateway's address (transport tcp)", example="192.168.1.30")
+    port: int = setting(502, doc="the gateway's TCP port (transport tcp)", minimum=1, maximum=65535)
+    serial: str | None = setting(None, doc="the serial port (transport rtu)", example="/dev/ttyUSB0")
+    baudrate: int = setting(rq.DEFAULT_BAUDRATE, unit="bit/s", doc="serial line speed (8N1)", minimum=1)
+    device_id: int = setting(rq.DEFAULT_DEVICE_ID, doc="Modbus unit id", minimum=1, maximum=247)
+    timeout_s: float = setting(0.5, unit="s", doc="longest wait for one Modbus reply", positive=True)
+    retries: int = setting(1, doc="Modbus retries of a request", minimum=0)
+    activation_timeout_s: float = setting(10.0, unit="s", doc="longest wait for the activation (home)", positive=True)
+    home_on_connect: bool = setting(True, doc="activate a gripper that is not activated right after connecting, "
+                                    "through the safety gate (the fingers open and close fully)")
+    motion_timeout_s: float = setting(10.0, unit="s", doc="longest wait for a move to end", positive=True)
+    move_force_n: float = setting(20.0, unit="N", doc="force of plain moves and releases (20-235; checked "
+                                  "against limits.max_grip_force_n)", positive=True)
+    stroke_mm: float = setting(rq.Calibration.stroke_mm, unit="mm", doc="opening at position_open", positive=True)
+    position_open: int = setting(rq.Calibration.position_open, doc="position byte when fully open", minimum=0)
+    position_closed: int = setting(rq.Calibration.position_closed, doc="position byte when the fingers touch",
+                                   minimum=1)
+    force_per_ma_n: float = setting(rq.Calibration.force_per_ma_n, unit="N/mA", doc="force from motor current: "
+                                    "an estimate, calibrate it on the rig", positive=True)
+    poll_interval_s: float = setting(0.01, unit="s", doc="status polling period while waiting", positive=True)
+
+    def validate(self) -> None:
+        if self.transport is Transport.TCP and self.host is None:
+            raise ConfigFieldError("host", "missing (driver 'robotiq' needs it with transport tcp)")
+        if self.transport is Transport.RTU and self.serial is None:
+            raise ConfigFieldError("serial", "missing (driver 'robotiq' needs it with transport rtu)")
+        if not self.position_open < self.position_closed <= 255:
+            raise ConfigFieldError("position_closed", "must lie above position_open and be at most 255")
+
+    @property
+    def calibration(self) -> rq.Calibration:
+        return rq.Calibration(stroke_mm=self.stroke_mm, position_open=self.position_open,
+                              position_closed=self.position_closed, force_per_ma_n=self.force_per_ma_n)
+
+
+class Robotiq2F85Gripper(DeviceDriver):
+    def __init__(self, make_client: Callable[[], Any], where: str, config: RobotiqConfig | None = None, *,
+                 clock_s: Callable[[], float] = time.monotonic, **fields):
+        """`make_client` opens the Modbus client; `config`, or its fields by keyword (`activation_timeout_s=2`)."""
+        super().__init__(config if config is not None else RobotiqConfig(**fields))
+        self._make_client, self._where = make_client, where
+        self.cal = self.config.calibration
         self.clock_s = clock_s
+        self.homing_pending = False  # connected, not activated, home_on_connect: the gate activates it next
         self._client: Any = None
         self._request = rq.Request()
-        self._lock = threading.RLock()
+
+    @property
+    def where(self) -> str:
+        return self._where
+
+    @property
+    def is_connected(self) -> bool:
+        return self._client is not None
 
     # --- connection ------------------------------------------------------------------------------------------
 
-    def connect(self) -> None:
-        with self._lock:
-            if self._client is not None:
-                return
-            client = self._make_client()
-            try:
-                connected, reason = client.connect(), "refused, timed out, or no such serial port"
-            except (ModbusException, OSError) as exc:
-                connected, reason = False, _first_line(exc)
-            if not connected:
-                client.close()
-                raise DeviceError(f"{self.where}: cannot connect ({reason}); is the gripper powered and the "
-                                  "address right?")
-            self._client = client
-            try:
-                self._request = rq.Request.from_registers(self._read(rq.OUTPUT_ADDRESS, "the command registers"))
-                self._status()
-            except DeviceError:
-                self._close()
-                raise
+    def _open(self) -> None:
+        client = self._make_client()
+        try:
+            connected, reason = client.connect(), "refused, timed out, or no such serial port"
+        except (ModbusException, OSError) as exc:
+            connected, reason = False, _first_line(exc)
+        if not connected:
+            client.close()
+            raise DeviceError(f"{self.where}: cannot connect ({reason}); is the gripper powered and the "
+                              "address right?")
+        self._client = client
+        self._request = rq.Request.from_registers(self._read(rq.OUTPUT_ADDRESS, "the command registers"))
+        status = self._status()
+        self.homing_pending = self.home_on_connect and status.activation != rq.STA_ACTIVE
 
-    def disconnect(self) -> None:
-        with self._lock:
-            self._close()
-
-    def _close(self) -> None:
+    def _drop(self) -> None:
         client, self._client = self._client, None
         if client is not None:
             client.close()
-
-    def __enter__(self) -> Robotiq2F85Gripper:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
     def info(self) -> DeviceInfo:
         with self._lock:
@@ -131,6 +160,7 @@ class Robotiq2F85Gripper:
                        "the reset before the activation")
             self._write(rq.Request(action=rq.R_ACT))
             self._wait(lambda s: s.activation == rq.STA_ACTIVE, self.activation_timeout_s, "activation")
+            self.homing_pending = False
 
     def move_to(self, width_mm: float, speed_mm_s: float) -> None:
         with self._lock:
@@ -159,9 +189,11 @@ class Robotiq2F85Gripper:
         self.move_to(width_mm, speed_mm_s)
 
     def stop(self) -> None:
-        """rGTO 0: the fingers stop where they are."""
+        """rGTO 0: the fingers stop where they are. rACT stays as it is: setting it on a gripper that is not
+        activated would start an activation, which moves the fingers."""
         with self._lock:
-            self._write(rq.Request(rq.R_ACT, self._request.position, self._request.speed, self._request.force))
+            action = self._request.action & rq.R_ACT
+            self._write(rq.Request(action, self._request.position, self._request.speed, self._request.force))
 
     # --- internals -------------------------------------------------------------------------------------------------
 
@@ -180,7 +212,8 @@ class Robotiq2F85Gripper:
     def _goto(self, position: int, speed_mm_s: float, force_n: float) -> None:
         status = self._status()
         if status.activation != rq.STA_ACTIVE:
-            raise DeviceError(f"{self.where}: the gripper is not activated; run home (activation) first")
+            raise DeviceError(f"{self.where}: the gripper is not activated; run home (activation) first, or set "
+                              "home_on_connect: true")
         request = rq.Request(rq.R_ACT | rq.R_GTO, position, self.cal.speed_byte(speed_mm_s),
                              self.cal.force_byte(force_n))
         # rGTO falls and rises for every goto: an unchanged request is acted on again, and the gGTO = 0 seen in
@@ -242,7 +275,7 @@ class Robotiq2F85Gripper:
 
     def _need_client(self) -> Any:
         if self._client is None:
-            raise DeviceError(f"{self.where}: not connected")
+            raise self.not_connected()
         return self._client
 
 
@@ -250,45 +283,19 @@ def _first_line(exc: BaseException) -> str:
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
-@register("gripper", "robotiq")
-def build_robotiq(spec, context) -> Robotiq2F85Gripper:
-    params = DeviceParams(spec, context.config.path, allowed=FIELDS)
-    transport = params.text("transport", "rtu")
-    timeout_s = params.number("timeout_s", 0.5, positive=True)
-    retries = params.integer("retries", 1, minimum=0)
-    if transport == "tcp":
-        host, port = params.text("host"), params.integer("port", 502, minimum=1)
-        where = f"Robotiq 2F-85 at {host}:{port} (Modbus TCP)"
+@register("gripper", "robotiq", RobotiqConfig)
+def build_robotiq(config: RobotiqConfig, context) -> Robotiq2F85Gripper:
+    if config.transport is Transport.TCP:
+        where = f"Robotiq 2F-85 at {config.host}:{config.port} (Modbus TCP)"
 
         def make_client() -> Any:
-            return ModbusTcpClient(host, port=port, framer=FramerType.SOCKET, timeout=timeout_s, retries=retries,
-                                   reconnect_delay=0)
-    elif transport == "rtu":
-        serial_path = params.text("serial")
-        baudrate = params.integer("baudrate", rq.DEFAULT_BAUDRATE, minimum=1)
-        where = f"Robotiq 2F-85 on {serial_path} (Modbus RTU)"
-
-        def make_client() -> Any:
-            return ModbusSerialClient(serial_path, framer=FramerType.RTU, baudrate=baudrate, bytesize=8, parity="N",
-                                      stopbits=1, timeout=timeout_s, retries=retries, reconnect_delay=0)
+            return ModbusTcpClient(config.host, port=config.port, framer=FramerType.SOCKET, timeout=config.timeout_s,
+                                   retries=config.retries, reconnect_delay=0)
     else:
-        raise params.error("transport", f"expected rtu or tcp, got {transport!r}")
-    device_id = params.integer("device_id", rq.DEFAULT_DEVICE_ID, minimum=1)
-    if device_id > 247:
-        raise params.error("device_id", f"a Modbus unit id is 1..247, got {device_id}")
-    calibration = rq.Calibration(
-        stroke_mm=params.number("stroke_mm", 85.0, positive=True),
-        position_open=params.integer("position_open", 3, minimum=0),
-        position_closed=params.integer("position_closed", 230, minimum=1),
-        force_per_ma_n=params.number("force_per_ma_n", 0.4, positive=True),
-    )
-    if not calibration.position_open < calibration.position_closed <= 255:
-        raise params.error("position_closed", "must lie above position_open and be at most 255")
-    return Robotiq2F85Gripper(
-        make_client, where, device_id=device_id, calibration=calibration,
-        activation_timeout_s=params.number("activation_timeout_s", 10.0, positive=True),
-        motion_timeout_s=params.number("motion_timeout_s", 10.0, positive=True),
-        move_force_n=params.number("move_force_n", 20.0, positive=True),
-        poll_interval_s=params.number("poll_interval_s", 0.01, positive=True),
-        clock_s=context.clock_s,
-    )
+        where = f"Robotiq 2F-85 on {config.serial} (Modbus RTU)"
+
+        def make_client() -> Any:
+            return ModbusSerialClient(config.serial, framer=FramerType.RTU, baudrate=config.baudrate, bytesize=8,
+                                      parity="N", stopbits=1, timeout=config.timeout_s, retries=config.retries,
+                                      reconnect_delay=0)
+    return Robotiq2F85Gripper(make_client, where, config, clock_s=context.clock_s)

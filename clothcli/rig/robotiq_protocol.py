@@ -1,7 +1,7 @@
 """The Robotiq 2F-85's Modbus register map: the command and status bytes, fault codes, unit conversions.
 
 Pure values and functions, shared by the driver (rig/robotiq.py) and the loopback server
-(rig/loopback/robotiq_server.py) so that both read the same bits.
+(testing/peers/robotiq_server.py) so that both read the same bits.
 
 Robot output / gripper input (written with FC16) from register 0x03E8, six bytes, high byte first:
   byte 0  ACTION REQUEST: bit 0 rACT (activate), bit 3 rGTO (go to), bit 4 rATR (automatic release),

@@ -8,7 +8,8 @@ SafetyError and reaches no device. What is checked:
 - gripper moves (`move_to`, `release`): width, speed, and the force the driver pushes with while it
   moves (its `move_force_n`: a Robotiq plain move, a WSG 50 pre-position, both configurable);
 - grasps: speed and force limit;
-- homing (`home`, and a WSG 50's `home_on_connect`, which the gate runs after connecting): the motion
+- homing (`home`, and the homing a gripper that needs it gets right after connecting: a WSG 50 that is
+  not referenced, a Robotiq that is not activated, where the driver's `home_on_connect` is on): the motion
   the driver says homing makes (`homing_motion`: how wide it opens, how fast, how hard); a driver that
   cannot say is refused.
 """
@@ -16,22 +17,13 @@ SafetyError and reaches no device. What is checked:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 from clothcli.errors import SafetyError
 from clothcli.rig.config import Limits, Workspace
-from clothcli.rig.protocols import Arm, ArmState, DeviceInfo, Gripper, GripperReading, Pose
+from clothcli.rig.protocols import Arm, ArmState, DeviceInfo, Gripper, GripperMotion, GripperReading, Pose
 
-
-@dataclass(frozen=True)
-class GripperMotion:
-    """The worst case of a motion the driver makes by itself (homing): widest opening, speed, force (None:
-    the motion pushes on nothing the driver can set)."""
-
-    width_mm: float
-    speed_mm_s: float
-    force_n: float | None = None
+__all__ = ["GripperMotion", "SafeArm", "SafeGripper", "check_arm_move", "check_gripper"]
 
 
 def check_arm_move(target: Pose, speed_m_s: float, accel_m_s2: float, workspace: Workspace, limits: Limits) -> None:
@@ -69,6 +61,10 @@ class _Gated:
 
     def disconnect(self) -> None:
         self._driver.disconnect()
+
+    @property
+    def is_connected(self) -> bool:
+        return bool(self._driver.is_connected)
 
     def info(self) -> DeviceInfo:
         return self._driver.info()
@@ -131,16 +127,20 @@ class SafeGripper(_Gated):
         super().__init__(gripper)
         self.limits = limits
 
-    def connect(self) -> None:
-        """Connect (which moves nothing), then run a homing the driver asks for (WSG 50 home_on_connect)
-        through the gate."""
+    def connect(self, home: bool = True) -> None:
+        """Connect (which moves nothing), then run the homing the driver says is due (an unreferenced WSG 50, a
+        Robotiq not activated) through the gate; `home=False` (rig check) leaves it due."""
         self._driver.connect()
-        if getattr(self._driver, "homing_pending", False):
+        if home and self.homing_pending:
             try:
                 self.home()
             except BaseException:
                 self._driver.disconnect()
                 raise
+
+    @property
+    def homing_pending(self) -> bool:
+        return bool(getattr(self._driver, "homing_pending", False))
 
     def home(self) -> None:
         motion = getattr(self._driver, "homing_motion", None)

@@ -24,7 +24,7 @@ its control script; found by listening). A move gets a deadline from its length,
 ur_rtde is hung) before the error is raised. A controller that goes silent later is caught by the TCP pose's
 timestamp not advancing within `timeout_s`; a dropped connection by isConnected().
 
-Tested here against a loopback controller (clothcli/rig/loopback/rtde_peer.py with ur_program.py and
+Tested here against a loopback controller (clothcli/testing/peers/rtde_peer.py with ur_program.py and
 ur_ports.py) with the real ur_rtde library: the receive side, the handshake, real moveL and stopL through the
 control interface (the peer's TCP moves), a protective stop during a move, and every hostile case (a silent
 peer, one that streams but never acknowledges a pause, one silent after the handshake, a malformed recipe
@@ -45,12 +45,13 @@ from typing import Any
 
 import numpy as np
 
-from clothcli.errors import DeviceError, RigConfigError
+from clothcli.errors import DeviceError
 from clothcli.rig import rtde_wire as wire
-from clothcli.rig.config import DeviceSpec, Limits, Workspace
-from clothcli.rig.params import DeviceParams
+from clothcli.rig.config import Limits, Workspace
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import read_host, setting
 from clothcli.rig.protocols import ArmState, DeviceInfo, Pose
-from clothcli.rig.registry import RigContext, register
+from clothcli.rig.registry import RigContext, missing_extra, register
 from clothcli.rig.safety import check_arm_move
 from clothcli.rig.ur_worker import URWorker
 
@@ -74,10 +75,10 @@ CONTROL_NEEDS = ("the control interface needs the dashboard server (port 29999),
 class BaseInWorld:
     """Where the robot base sits in the world frame: position (m) and yaw about the vertical (rad)."""
 
-    x_m: float = 0.0
-    y_m: float = 0.0
-    z_m: float = 0.0
-    yaw_rad: float = 0.0
+    x_m: float = setting(0.0, unit="m", doc="base origin, world x")
+    y_m: float = setting(0.0, unit="m", doc="base origin, world y")
+    z_m: float = setting(0.0, unit="m", doc="base origin above the table surface")
+    yaw_rad: float = setting(0.0, unit="rad", doc="heading of the base x axis in the world frame")
 
 
 def _wrap_angle(angle_rad: float) -> float:
@@ -250,21 +251,32 @@ def _version_text(version: tuple[int, ...]) -> str:
 # --- the driver --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class URConfig:
-    host: str  # RTDE's port 30004 is fixed in ur_rtde, so only the address is configurable
-    frequency_hz: float | None = None  # None: ur_rtde's default (500 Hz e-Series, 125 Hz CB3)
-    timeout_s: float = 3.0  # handshakes, each ur_rtde call, the longest gap in the data, a move's margin
-    control_timeout_s: float = 10.0  # the control interface's start (ur_rtde waits up to 5 s for its script)
-    base: BaseInWorld = BaseInWorld()
-    tcp_offset: tuple[float, ...] | None = None  # [x, y, z, rx, ry, rz] m / rad, flange → fingertip centre
-    max_tilt_deg: float = 5.0
-    stop_decel_m_s2: float = 2.0
+    """Universal Robots arm (CB3 3.5+ or e-Series) through ur_rtde; needs the extra clothcli[ur]."""
+
+    host: str = setting(doc="the controller's IP address (RTDE's port 30004 is fixed)", read=read_host,
+                        example="192.168.1.10")
+    frequency_hz: float | None = setting(None, unit="Hz", doc="RTDE rate (unset: 500 on an e-Series, 125 on a CB3)",
+                                         positive=True, example=125)
+    timeout_s: float = setting(3.0, unit="s", doc="handshakes, each ur_rtde call, the longest gap in the data, a "
+                               "move's margin", positive=True)
+    control_timeout_s: float = setting(10.0, unit="s", doc="the control interface's start (ur_rtde waits up to "
+                                       "5 s for its script)", positive=True)
+    base: BaseInWorld = setting(BaseInWorld(), doc="where the robot base sits (its z axis vertical)",
+                                key="base_in_world")
+    tcp_offset: tuple[float, float, float, float, float, float] | None = setting(
+        None, unit="m, rad", doc="flange to fingertip centre [x, y, z, rx, ry, rz] (unset: the pendant's TCP)",
+        example=[0.0, 0.0, 0.21, 0.0, 0.0, 0.0])
+    max_tilt_deg: float = setting(5.0, unit="deg", doc="refuse a TCP pose tilted more than this from pointing "
+                                  "down", positive=True)
+    stop_decel_m_s2: float = setting(2.0, unit="m/s²", doc="deceleration of stop()", positive=True)
 
 
-class URArm:
+class URArm(DeviceDriver):
     """One UR arm; connect() takes control (receive + control), connect_readonly() only listens."""
 
     def __init__(self, config: URConfig, workspace: Workspace, limits: Limits):
-        self.config, self.workspace, self.limits = config, workspace, limits
+        super().__init__(config)
+        self.workspace, self.limits = workspace, limits
         self._receive: URWorker | None = None
         self._control: URWorker | None = None
         self._hello: ControllerHello | None = None
@@ -275,11 +287,16 @@ class URArm:
     def where(self) -> str:
         return f"UR controller {self.config.host}"
 
+    @property
+    def is_connected(self) -> bool:
+        return self._receive is not None
+
     # connection -------------------------------------------------------------------------------------------
     def connect_readonly(self) -> None:
         """Receive interface only: reads pose and state, can never move the arm (what `rig check` uses)."""
-        if self._receive is not None:
-            return
+        super().connect()
+
+    def _open(self) -> None:
         cfg = self.config
         self._hello = rtde_preflight(cfg.host, wire.RTDE_PORT, cfg.timeout_s, cfg.frequency_hz, RECEIVE_VARIABLES)
         self._receive = self._start_worker("receive interface", "open_receive", cfg.timeout_s,
@@ -288,25 +305,27 @@ class URArm:
         deadline = time.monotonic() + cfg.timeout_s
         while self._snapshot()["timestamp"] <= 0.0:
             if time.monotonic() > deadline:
-                self.disconnect()
                 raise DeviceError(f"{self.where}: no RTDE data within {cfg.timeout_s:g} s")
             time.sleep(0.005)
         self._mark_fresh(self._snapshot())
 
     def connect(self) -> None:
-        self.connect_readonly()
-        if self._control is not None:
-            return
-        cfg = self.config
-        try:
-            control_preflight(cfg.host, cfg.timeout_s, e_series=self._hello.version[0] >= 5)
-            self._control = self._start_worker(
-                "control interface", "open_control", cfg.control_timeout_s,
-                "the RTDE control interface (script upload)", host=cfg.host, frequency_hz=self._hello.frequency_hz,
-                tcp_offset=list(cfg.tcp_offset) if cfg.tcp_offset is not None else None)
-        except DeviceError:
-            self.disconnect()
-            raise
+        """Receive and control interfaces: takes control of the arm."""
+        with self._lock:
+            self.connect_readonly()
+            if self._control is not None:
+                return
+            cfg = self.config
+            try:
+                control_preflight(cfg.host, cfg.timeout_s, e_series=self._hello.version[0] >= 5)
+                self._control = self._start_worker(
+                    "control interface", "open_control", cfg.control_timeout_s,
+                    "the RTDE control interface (script upload)", host=cfg.host,
+                    frequency_hz=self._hello.frequency_hz,
+                    tcp_offset=list(cfg.tcp_offset) if cfg.tcp_offset is not None else None)
+            except BaseException:
+                self._drop()
+                raise
 
     def _start_worker(self, name: str, op: str, timeout_s: float, what: str, **args) -> URWorker:
         worker = URWorker(self.where, name).start()
@@ -321,23 +340,16 @@ class URArm:
             raise
         return worker
 
-    def disconnect(self) -> None:
+    def _drop(self) -> None:
         control, receive, self._control, self._receive = self._control, self._receive, None, None
         for worker in (control, receive):
             if worker is not None:
                 worker.close()  # disconnects ur_rtde in the child; kills it if that hangs
 
-    def __enter__(self) -> URArm:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
-
     # reading ----------------------------------------------------------------------------------------------
     def _snapshot(self) -> dict:
         if self._receive is None:
-            raise DeviceError(f"{self.where}: not connected")
+            raise self.not_connected()
         return self._receive.call("snapshot", self.config.timeout_s, what="reading the RTDE data")
 
     def _mark_fresh(self, snap: dict) -> None:
@@ -397,6 +409,7 @@ class URArm:
     # motion -----------------------------------------------------------------------------------------------
     def move_linear(self, target: Pose, speed_m_s: float, accel_m_s2: float) -> None:
         check_arm_move(target, speed_m_s, accel_m_s2, self.workspace, self.limits)
+        self.require_connected()
         if self._control is None:
             raise DeviceError(f"{self.where}: connected receive-only; moves need connect()")
         state = self.state()
@@ -455,33 +468,8 @@ class URArm:
         return f"stopped the arm (stopl {decel:g} m/s² to port {SCRIPT_PORT}); connect again to move"
 
 
-def parse_ur_config(spec: DeviceSpec, rig_path: str) -> URConfig:
-    allowed = ("host", "frequency_hz", "timeout_s", "control_timeout_s", "base_in_world", "tcp_offset",
-               "max_tilt_deg", "stop_decel_m_s2")
-    params = DeviceParams(spec, rig_path, allowed)
-    base_doc = spec.params.get("base_in_world", {}) or {}
-    if not isinstance(base_doc, dict):
-        raise params.error("base_in_world", "expected a mapping of x_m, y_m, z_m, yaw_rad")
-    unknown = sorted(set(base_doc) - set(BaseInWorld.__dataclass_fields__))
-    if unknown:
-        raise params.error("base_in_world", f"'{unknown[0]}' is not a field (x_m, y_m, z_m, yaw_rad)")
-    base_spec = DeviceParams(DeviceSpec(f"{spec.kind}.base_in_world", spec.driver, base_doc), rig_path)
-    base = BaseInWorld(*(base_spec.number(k, 0.0) for k in ("x_m", "y_m", "z_m", "yaw_rad")))
-    return URConfig(
-        host=params.text("host"),
-        frequency_hz=params.number("frequency_hz", positive=True) if params.has("frequency_hz") else None,
-        timeout_s=params.number("timeout_s", 3.0, positive=True),
-        control_timeout_s=params.number("control_timeout_s", 10.0, positive=True),
-        base=base,
-        tcp_offset=tuple(params.vector("tcp_offset", 6)) if params.has("tcp_offset") else None,
-        max_tilt_deg=params.number("max_tilt_deg", 5.0, positive=True),
-        stop_decel_m_s2=params.number("stop_decel_m_s2", 2.0, positive=True),
-    )
-
-
-@register("arm", "ur_rtde")
-def build_ur_arm(spec: DeviceSpec, context: RigContext) -> URArm:
-    config = parse_ur_config(spec, context.config.path)
+@register("arm", "ur_rtde", URConfig)
+def build_ur_arm(config: URConfig, context: RigContext) -> URArm:
     if importlib.util.find_spec("rtde_receive") is None or importlib.util.find_spec("rtde_control") is None:
-        raise RigConfigError("devices.arm: driver 'ur_rtde' needs the optional extra: pip install 'clothcli[ur]'")
+        raise missing_extra("arm", "ur_rtde", "ur")
     return URArm(config, context.config.workspace, context.config.limits)

@@ -1,12 +1,4 @@
-"""Weiss Robotics WSG 50 through its native binary command set over TCP (`driver: wsg50`).
-
-Rig file fields: `host` (required), `port` (1000), `connect_timeout_s` (2), `reply_timeout_s` (1),
-`motion_timeout_s` (30), `grasp_part_width_mm` (0: close onto anything), `homing_direction`
-(default | positive | negative), `ack_fast_stop_on_connect` (true: a FAST STOP left by a dropped link is
-acknowledged when connecting; any other fault is still refused), `home_on_connect` (false: connecting moves
-nothing; true: an unreferenced gripper is homed right after connecting, through the safety gate: the fingers
-move), `move_force_n` (20: the force limit set before pre-positions, releases and homing, which the
-gripper applies to every motion; the gate checks it against the rig's max_grip_force_n).
+"""Weiss Robotics WSG 50 through its native binary command set over TCP (`driver: wsg50`; fields: Wsg50Config).
 
 Why it is shaped like this: motion commands answer twice (E_CMD_PENDING now, the final status when the fingers
 stop), and during a grasp the procedure asks for width and force at every GelSight frame. So replies are
@@ -14,46 +6,59 @@ demultiplexed by command id: a reply for another command that arrives while wait
 and the grasp's final status is picked up by whichever call sees it. Every wait has a deadline; on a timeout, a
 dropped link or a garbled frame the socket is closed (its stream can no longer be trusted) and a DeviceError
 says what happened; connect() again to go on. Widths, speeds and forces outside the gripper's own limits
-(read from it with Get System Limits at connect) are refused before anything is sent.
+(read from it with Get System Limits at connect) are refused before anything is sent. Connecting moves
+nothing; a gripper that is not referenced is homed right after, through the safety gate (`home_on_connect`).
 """
 
 from __future__ import annotations
 
 import math
 import socket
-import threading
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.rig import wsg50_protocol as wsg
-from clothcli.rig.params import DeviceParams
-from clothcli.rig.protocols import DeviceInfo, GripperReading
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.driver_config import setting
+from clothcli.rig.protocols import DeviceInfo, GripperMotion, GripperReading
 from clothcli.rig.registry import register
-from clothcli.rig.safety import GripperMotion
 from clothcli.rig.wsg50_protocol import Command, HomingDirection, Reply, StateFlag, Status
 
-FIELDS = ("host", "port", "connect_timeout_s", "reply_timeout_s", "motion_timeout_s", "grasp_part_width_mm",
-          "homing_direction", "ack_fast_stop_on_connect", "home_on_connect", "move_force_n")
 # final statuses of a motion that are an outcome, not a fault
 _GRASP_NO_PART = Status.E_CMD_FAILED
 
 
-class Wsg50Gripper:
-    def __init__(self, host: str, port: int = 1000, connect_timeout_s: float = 2.0, reply_timeout_s: float = 1.0,
-                 motion_timeout_s: float = 30.0, grasp_part_width_mm: float = 0.0,
-                 homing_direction: HomingDirection = HomingDirection.DEFAULT, ack_fast_stop_on_connect: bool = True,
-                 home_on_connect: bool = False, move_force_n: float = 20.0,
-                 clock_s: Callable[[], float] = time.monotonic):
-        self.host, self.port = host, port
-        self.connect_timeout_s, self.reply_timeout_s = connect_timeout_s, reply_timeout_s
-        self.motion_timeout_s = motion_timeout_s
-        self.grasp_part_width_mm = grasp_part_width_mm
-        self.homing_direction = homing_direction
-        self.ack_fast_stop_on_connect = ack_fast_stop_on_connect
-        self.home_on_connect = home_on_connect
-        self.move_force_n = move_force_n
+@dataclass(frozen=True)
+class Wsg50Config:
+    """Weiss Robotics WSG 50 parallel gripper, its native binary command set over TCP."""
+
+    host: str = setting(doc="the gripper's IP address or host name", example="192.168.1.20")
+    port: int = setting(1000, doc="TCP port (the gripper's default)", minimum=1, maximum=65535)
+    connect_timeout_s: float = setting(2.0, unit="s", doc="longest wait for the connection", positive=True)
+    reply_timeout_s: float = setting(1.0, unit="s", doc="longest wait for a reply to a command", positive=True)
+    motion_timeout_s: float = setting(30.0, unit="s", doc="longest wait for a motion's final status (homing, "
+                                      "pre-position, release)", positive=True)
+    grasp_part_width_mm: float = setting(0.0, unit="mm", doc="the grasp command's part width (0: close onto "
+                                         "whatever is there)", minimum=0.0)
+    homing_direction: HomingDirection = setting(HomingDirection.DEFAULT, doc="which end stop homing runs to")
+    ack_fast_stop_on_connect: bool = setting(True, doc="acknowledge a FAST STOP left by a dropped link when "
+                                             "connecting (any other fault is refused)")
+    home_on_connect: bool = setting(True, doc="home a gripper that is not referenced right after connecting, "
+                                    "through the safety gate (the fingers move)")
+    move_force_n: float = setting(20.0, unit="N", doc="force limit set for pre-positions, releases and homing "
+                                  "(checked against limits.max_grip_force_n)", positive=True)
+
+
+class Wsg50Gripper(DeviceDriver):
+    def __init__(self, config: Wsg50Config | str, port: int | None = None, *,
+                 clock_s: Callable[[], float] = time.monotonic, **fields):
+        """`Wsg50Gripper(Wsg50Config(...))`, or the config's fields: `Wsg50Gripper(host, port, reply_timeout_s=...)`."""
+        if not isinstance(config, Wsg50Config):
+            config = Wsg50Config(host=config, **({"port": port} if port is not None else {}), **fields)
+        super().__init__(config)
         self.homing_pending = False  # connected unreferenced with home_on_connect: the gate homes it next
         self._force_limit_n: float | None = None  # as last read or set on the gripper
         self.clock_s = clock_s  # the gripper has no clock of its own: readings are stamped when their reply arrives
@@ -64,63 +69,54 @@ class Wsg50Gripper:
         self._replies: dict[int, deque[Reply]] = defaultdict(deque)
         self._motion: int | None = None  # command id of the motion whose final reply is still due
         self._aborted: set[int] = set()  # motions we stopped: their E_CMD_ABORTED reply is expected, not a fault
-        self._lock = threading.RLock()
 
     @property
     def where(self) -> str:
         return f"WSG 50 at {self.host}:{self.port}"
 
+    @property
+    def is_connected(self) -> bool:
+        return self._sock is not None
+
     # --- connection ------------------------------------------------------------------------------------------
 
-    def connect(self) -> None:
-        with self._lock:
+    def _open(self) -> None:
+        try:
+            self._sock = socket.create_connection((self.host, self.port), timeout=self.connect_timeout_s)
+        except TimeoutError:
+            raise DeviceError(f"{self.where}: no answer to the connection within {self.connect_timeout_s} s "
+                              "(is the gripper on this network?)") from None
+        except OSError as exc:
+            raise DeviceError(f"{self.where}: cannot connect ({exc.strerror or exc}); "
+                              "is the gripper on and the address right?") from None
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._decoder = wsg.FrameDecoder()
+        self._replies.clear()
+        self._motion, self._aborted = None, set()
+        self.system_info = wsg.SystemInfo.unpack(self._command(wsg.simple(Command.GET_SYSTEM_INFO)).data)
+        self.limits = wsg.SystemLimits.unpack(self._command(wsg.simple(Command.GET_SYSTEM_LIMITS)).data)
+        state = self._state()
+        if state & StateFlag.SF_FAST_STOP and self.ack_fast_stop_on_connect and not _faults(state, True):
+            self._command(wsg.ack_fast_stop())
+            state = self._state()
+        if faults := _faults(state, False):
+            raise DeviceError(f"{self.where}: the gripper reports {faults}; clear it at the gripper "
+                              "(or set ack_fast_stop_on_connect) and connect again")
+        self._force_limit_n = wsg.unpack_float(self._command(wsg.simple(Command.GET_FORCE_LIMIT)).data,
+                                               "force limit")
+        self.homing_pending = self.home_on_connect and not state & StateFlag.SF_REFERENCED
+
+    def _release(self) -> None:
+        """Stop a running motion, announce the disconnect (so the gripper does not FAST STOP)."""
+        try:
+            if self._motion is not None:
+                self.stop()
             if self._sock is not None:
-                return
-            try:
-                self._sock = socket.create_connection((self.host, self.port), timeout=self.connect_timeout_s)
-            except TimeoutError:
-                raise DeviceError(f"{self.where}: no answer to the connection within {self.connect_timeout_s} s "
-                                  "(is the gripper on this network?)") from None
-            except OSError as exc:
-                raise DeviceError(f"{self.where}: cannot connect ({exc.strerror or exc}); "
-                                  "is the gripper on and the address right?") from None
-            self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._decoder = wsg.FrameDecoder()
-            self._replies.clear()
-            self._motion, self._aborted = None, set()
-            try:
-                self.system_info = wsg.SystemInfo.unpack(self._command(wsg.simple(Command.GET_SYSTEM_INFO)).data)
-                self.limits = wsg.SystemLimits.unpack(self._command(wsg.simple(Command.GET_SYSTEM_LIMITS)).data)
-                state = self._state()
-                if state & StateFlag.SF_FAST_STOP and self.ack_fast_stop_on_connect and not _faults(state, True):
-                    self._command(wsg.ack_fast_stop())
-                    state = self._state()
-                if faults := _faults(state, False):
-                    raise DeviceError(f"{self.where}: the gripper reports {faults}; clear it at the gripper "
-                                      "(or set ack_fast_stop_on_connect) and connect again")
-                self._force_limit_n = wsg.unpack_float(self._command(wsg.simple(Command.GET_FORCE_LIMIT)).data,
-                                                       "force limit")
-                self.homing_pending = self.home_on_connect and not state & StateFlag.SF_REFERENCED
-            except Exception:
-                self._close()
-                raise
+                self._command(wsg.simple(Command.DISCONNECT), timeout_s=min(self.reply_timeout_s, 0.5))
+        except DeviceError:
+            pass  # the link is going away either way
 
-    def disconnect(self) -> None:
-        """Stop a running motion, announce the disconnect (so the gripper does not FAST STOP), close the socket."""
-        with self._lock:
-            if self._sock is None:
-                return
-            try:
-                if self._motion is not None:
-                    self.stop()
-                if self._sock is not None:
-                    self._command(wsg.simple(Command.DISCONNECT), timeout_s=min(self.reply_timeout_s, 0.5))
-            except DeviceError:
-                pass  # the link is going away either way
-            finally:
-                self._close()
-
-    def _close(self) -> None:
+    def _drop(self) -> None:
         sock, self._sock = self._sock, None
         self._motion = None
         if sock is not None:
@@ -128,13 +124,6 @@ class Wsg50Gripper:
                 sock.close()
             except OSError:
                 pass
-
-    def __enter__(self) -> Wsg50Gripper:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
     def info(self) -> DeviceInfo:
         with self._lock:
@@ -309,7 +298,7 @@ class Wsg50Gripper:
         try:
             sock.sendall(frame)
         except OSError as exc:
-            self._close()
+            self._drop()
             raise DeviceError(f"{self.where}: connection lost sending {_name(command_id)} "
                               f"({exc.strerror or exc})") from None
 
@@ -320,7 +309,7 @@ class Wsg50Gripper:
             sock = self._need_socket()
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                self._close()
+                self._drop()
                 raise DeviceError(f"{self.where}: no reply to {what} within {timeout_s:g} s; "
                                   "the gripper is silent (connection closed)")
             sock.settimeout(remaining)
@@ -329,10 +318,10 @@ class Wsg50Gripper:
             except TimeoutError:
                 continue
             except OSError as exc:
-                self._close()
+                self._drop()
                 raise DeviceError(f"{self.where}: connection lost waiting for {what} ({exc.strerror or exc})") from None
             if not data:
-                self._close()
+                self._drop()
                 raise DeviceError(f"{self.where}: the gripper closed the connection while we waited for {what}")
             for frame in self._decoder.feed(data):
                 self._route(frame)
@@ -340,13 +329,13 @@ class Wsg50Gripper:
 
     def _route(self, frame: wsg.Frame) -> None:
         if not frame.crc_ok:
-            self._close()
+            self._drop()
             raise DeviceError(f"{self.where}: reply to {_name(frame.command_id)} failed its checksum "
                               "(noisy link?); connection closed")
         try:
             reply = wsg.parse_reply(frame)
         except wsg.FrameError as exc:
-            self._close()
+            self._drop()
             raise DeviceError(f"{self.where}: {exc}") from None
         if reply.command_id in self._aborted and reply.status == Status.E_CMD_ABORTED:
             self._aborted.discard(reply.command_id)
@@ -355,7 +344,7 @@ class Wsg50Gripper:
 
     def _need_socket(self) -> socket.socket:
         if self._sock is None:
-            raise DeviceError(f"{self.where}: not connected")
+            raise self.not_connected()
         return self._sock
 
     def _need_limits(self) -> wsg.SystemLimits:
@@ -389,24 +378,6 @@ def _faults(state: StateFlag, ignore_fast_stop: bool) -> str:
     return ", ".join(names)
 
 
-@register("gripper", "wsg50")
-def build_wsg50(spec, context) -> Wsg50Gripper:
-    params = DeviceParams(spec, context.config.path, allowed=FIELDS)
-    direction = params.text("homing_direction", "default")
-    if direction.upper() not in HomingDirection.__members__:
-        raise params.error("homing_direction", f"expected default, positive or negative, got {direction!r}")
-    port = params.integer("port", 1000, minimum=1)
-    if port > 65535:
-        raise params.error("port", f"must be <= 65535, got {port}")
-    return Wsg50Gripper(
-        host=params.text("host"), port=port,
-        connect_timeout_s=params.number("connect_timeout_s", 2.0, positive=True),
-        reply_timeout_s=params.number("reply_timeout_s", 1.0, positive=True),
-        motion_timeout_s=params.number("motion_timeout_s", 30.0, positive=True),
-        grasp_part_width_mm=params.number("grasp_part_width_mm", 0.0, minimum=0.0),
-        homing_direction=HomingDirection[direction.upper()],
-        ack_fast_stop_on_connect=params.flag("ack_fast_stop_on_connect", True),
-        home_on_connect=params.flag("home_on_connect", False),
-        move_force_n=params.number("move_force_n", 20.0, positive=True),
-        clock_s=context.clock_s,
-    )
+@register("gripper", "wsg50", Wsg50Config)
+def build_wsg50(config: Wsg50Config, context) -> Wsg50Gripper:
+    return Wsg50Gripper(config, clock_s=context.clock_s)

@@ -1,6 +1,6 @@
 """The WSG 50 binary command set: frame encoding and decoding, the checksum, status codes and state flags.
 
-Pure functions and values only, so the driver (rig/wsg50.py) and the loopback peer (rig/loopback/wsg50_peer.py)
+Pure functions and values only, so the driver (rig/wsg50.py) and the loopback peer (testing/peers/wsg50_peer.py)
 speak exactly the same bytes and neither can drift from the other.
 
 Frame (both directions): ``AA AA AA | command id u8 | payload length u16 LE | payload | CRC-16 u16 LE``.

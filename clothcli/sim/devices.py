@@ -1,46 +1,59 @@
-"""The four simulated devices, registered as driver "sim"; all share one World in `context.shared["world"]`.
+"""The four simulated devices, a driver family like any other: `driver: sim` (fields: sim/rig_config.py).
 
-They implement the rig Protocols exactly, so the collection procedure cannot tell them from real ones.
-Nothing sleeps: motions and frames advance the world's virtual clock. Faults (see faults.py) are raised
-here, at the moment the real device would fail.
+All four share one World, which the family keeps in `context.shared["world"]` (the registry never looks
+there) and whose virtual clock becomes the rig's time base, so a real gripper among simulated sensors stamps
+its readings on the same clock. They implement the rig Protocols exactly, so the collection procedure cannot
+tell them from real ones. Nothing sleeps: motions and frames advance the world's virtual clock. Faults (see
+faults.py) are raised here, at the moment the real device would fail.
 """
 
 from __future__ import annotations
 
-from clothcli.errors import DeviceError
-from clothcli.rig.config import DeviceSpec
-from clothcli.rig.protocols import ArmState, DepthFrame, DeviceInfo, GripperReading, Pose, TactileFrame
+from typing import Any
+
+from clothcli.rig.device import DeviceDriver
+from clothcli.rig.protocols import ArmState, DepthFrame, DeviceInfo, GripperMotion, GripperReading, Pose, TactileFrame
 from clothcli.rig.registry import RigContext, register
-from clothcli.rig.safety import GripperMotion
 from clothcli.sim.faults import DeviceTimeout, ProtectiveStop, SensorDisconnected
+from clothcli.sim.rig_config import SIM_DRIVER, SimArmConfig, SimDepthConfig, SimGripperConfig, SimTactileConfig
 from clothcli.sim.world import World
 
 
 def shared_world(context: RigContext) -> World:
+    """The rig's one World, made by the first simulated device built; its clock becomes the rig's."""
     world = context.shared.get("world")
     if world is None:
         world = World(context.config, context.garment_id, context.garment_seed, context.seed)
         context.shared["world"] = world
+        context.use_clock(lambda: world.clock_s)
     return world
 
 
-class _SimDevice:
+class _SimDevice(DeviceDriver):
     kind = ""
     model = ""
 
-    def __init__(self, spec: DeviceSpec, world: World):
-        self.spec, self.world = spec, world
+    def __init__(self, config: Any, world: World):
+        super().__init__(config)
+        self.world = world
         self.connected = False
 
-    def connect(self) -> None:
+    @property
+    def where(self) -> str:
+        return f"sim {self.kind}"
+
+    @property
+    def is_connected(self) -> bool:
+        return self.connected
+
+    def _open(self) -> None:
         self.connected = True
 
-    def disconnect(self) -> None:
+    def _drop(self) -> None:
         self.connected = False
 
     def _need_connection(self) -> None:
-        if not self.connected:
-            raise DeviceError(f"sim {self.kind}: not connected")
+        self.require_connected()
 
     def info(self) -> DeviceInfo:
         return DeviceInfo(self.kind, "sim", self.model, "1", self.world.describe())
@@ -52,7 +65,7 @@ class _SimDevice:
 class SimArm(_SimDevice):
     kind, model = "arm", "simulated UR5"
 
-    def __init__(self, spec: DeviceSpec, world: World):
+    def __init__(self, spec: Any, world: World):
         super().__init__(spec, world)
         self._stopped = False
 
@@ -90,7 +103,7 @@ class SimGripper(_SimDevice):
     move_force_n = None  # plain moves push on nothing: position control
     HOMING_SPEED_MM_S = 100.0
 
-    def __init__(self, spec: DeviceSpec, world: World):
+    def __init__(self, spec: Any, world: World):
         super().__init__(spec, world)
         self._timed_out = False
 
@@ -142,7 +155,7 @@ class SimGripper(_SimDevice):
 class SimTactile(_SimDevice):
     kind, model = "tactile", "simulated GelSight"
 
-    def __init__(self, spec: DeviceSpec, world: World):
+    def __init__(self, spec: Any, world: World):
         super().__init__(spec, world)
         self.fps = world.fps
         self.sensor_id = world.sensor_id
@@ -172,7 +185,7 @@ class SimTactile(_SimDevice):
 class SimDepth(_SimDevice):
     kind, model = "depth", "simulated Kinect 2"
 
-    def __init__(self, spec: DeviceSpec, world: World):
+    def __init__(self, spec: Any, world: World):
         super().__init__(spec, world)
         self._missed_iteration: int | None = None
 
@@ -187,21 +200,21 @@ class SimDepth(_SimDevice):
         return DepthFrame(depth, world.K.copy(), world.T_cam_to_world.copy(), world.rgb_image(), world.clock_s)
 
 
-@register("arm", "sim")
-def make_arm(spec: DeviceSpec, context: RigContext) -> SimArm:
-    return SimArm(spec, shared_world(context))
+@register("arm", SIM_DRIVER, SimArmConfig, simulated=True)
+def make_arm(config: SimArmConfig, context: RigContext) -> SimArm:
+    return SimArm(config, shared_world(context))
 
 
-@register("gripper", "sim")
-def make_gripper(spec: DeviceSpec, context: RigContext) -> SimGripper:
-    return SimGripper(spec, shared_world(context))
+@register("gripper", SIM_DRIVER, SimGripperConfig, simulated=True)
+def make_gripper(config: SimGripperConfig, context: RigContext) -> SimGripper:
+    return SimGripper(config, shared_world(context))
 
 
-@register("tactile", "sim")
-def make_tactile(spec: DeviceSpec, context: RigContext) -> SimTactile:
-    return SimTactile(spec, shared_world(context))
+@register("tactile", SIM_DRIVER, SimTactileConfig, simulated=True)
+def make_tactile(config: SimTactileConfig, context: RigContext) -> SimTactile:
+    return SimTactile(config, shared_world(context))
 
 
-@register("depth", "sim")
-def make_depth(spec: DeviceSpec, context: RigContext) -> SimDepth:
-    return SimDepth(spec, shared_world(context))
+@register("depth", SIM_DRIVER, SimDepthConfig, simulated=True)
+def make_depth(config: SimDepthConfig, context: RigContext) -> SimDepth:
+    return SimDepth(config, shared_world(context))

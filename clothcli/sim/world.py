@@ -12,16 +12,16 @@ import math
 
 import numpy as np
 
-from clothcli.errors import RigConfigError
 from clothcli.rig.config import RigConfig
 from clothcli.rig.protocols import GripperReading, Pose
 from clothcli.sim.depth_camera import DepthRenderer, garment_colour, render_rgb
 from clothcli.sim.drift import DriftMagnitudes, FrameDrift, draw_drift
 from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
 from clothcli.sim.garments import Garment, generate_garment
-from clothcli.sim.gelsight import SENSORS, OpticalModel, load_calibration
+from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.physics import Closure, decide_grip
 from clothcli.sim.press import PressGeometry, build_press
+from clothcli.sim.rig_config import SimDepthConfig, SimTactileConfig, sim_device_config
 from clothcli.sim.scene import Scene, build_scene
 from clothcli.sim.sensors import SimSensor, choose_sensor, sensor_spec
 from clothcli.sim.sensors import sensor_id as sim_sensor_id
@@ -29,12 +29,6 @@ from clothcli.sim.sensors import sensor_id as sim_sensor_id
 ITERATION_CLOCK_S = 1000.0  # each iteration's clock starts at index × this (iterations never last that long)
 STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FAULTS, STREAM_RGB = range(1, 8)
 STREAM_DRIFT = 8
-DEFAULT_K = [[365.0, 0.0, 256.0], [0.0, 365.0, 212.0], [0.0, 0.0, 1.0]]
-
-
-def _params(config: RigConfig, kind: str) -> dict:
-    spec = config.devices.get(kind)
-    return dict(spec.params) if spec is not None else {}
 
 
 class World:
@@ -43,21 +37,15 @@ class World:
         self.session_seed = int(session_seed)
         self.garment_id = int(garment_id) if garment_id is not None else 0
         self.garment: Garment = generate_garment(int(garment_seed), self.garment_id)
-        tactile = _params(config, "tactile")
-        self.fps = float(tactile.get("fps", 30.0))
-        self.frame_width = int(tactile.get("width", 640))
-        self.frame_height = int(tactile.get("height", 480))
-        self.sensor_model = str(tactile.get("model", "gelsight"))  # which real calibration the sensor is built on
-        if self.sensor_model not in SENSORS:
-            raise RigConfigError(f"devices.tactile.model: {self.sensor_model!r} is not a simulated GelSight; "
-                                 f"expected one of {', '.join(SENSORS)}")
-        depth = _params(config, "depth")
-        self.K = np.asarray(depth.get("K", DEFAULT_K), dtype=np.float64)
-        default_T = np.array([[1, 0, 0, 0], [0, -0.917060, 0.398749, -0.434812],
-                              [0, -0.398749, -0.917060, 1.0], [0, 0, 0, 1]])
-        self.T_cam_to_world = np.asarray(depth.get("T_cam_to_world", default_T), dtype=np.float64)
-        self.depth_width, self.depth_height = int(depth.get("width", 512)), int(depth.get("height", 424))
-        self.depth_rgb = bool(depth.get("rgb", False))  # also render a colour image (off by default: it costs)
+        tactile: SimTactileConfig = sim_device_config(config, "tactile")
+        self.fps = tactile.fps
+        self.frame_width, self.frame_height = tactile.width, tactile.height
+        self.sensor_model = tactile.model  # which real calibration the sensor is built on
+        depth: SimDepthConfig = sim_device_config(config, "depth")
+        self.K = np.asarray(depth.K, dtype=np.float64)
+        self.T_cam_to_world = np.asarray(depth.T_cam_to_world, dtype=np.float64)
+        self.depth_width, self.depth_height = depth.width, depth.height
+        self.depth_rgb = depth.rgb  # also render a colour image (off by default: it costs)
         self.garment_rgb = garment_colour(int(garment_seed), self.garment_id)
         sim = config.sim or {}
         self.fault_probabilities = fault_probabilities(sim)

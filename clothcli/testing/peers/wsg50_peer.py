@@ -13,7 +13,7 @@ Test hooks: `silent` (accepts and reads, never answers), `drop_after_frames`, `s
 Not modelled: value auto-update streams (answered E_FEATURE_NOT_SUPPORTED), Get Speed (answers 0), scripting,
 the finger ports.
 
-Run it by hand: `python -m clothcli.rig.loopback.wsg50_peer --host 127.0.0.2 --port 1000`.
+Run it by hand: `python -m clothcli.testing.peers.wsg50_peer --host 127.0.0.2 --port 1000`.
 """
 
 from __future__ import annotations
@@ -26,8 +26,6 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from clothcli.rig.loopback.finger import Finger, KinematicFinger
-from clothcli.rig.loopback.foreground import serve_in_foreground
 from clothcli.rig.wsg50_protocol import (
     AUTO_UPDATE,
     FAST_STOP_ACK_KEY,
@@ -43,6 +41,8 @@ from clothcli.rig.wsg50_protocol import (
     SystemLimits,
     encode_reply,
 )
+from clothcli.testing.peers.finger import Finger, KinematicFinger
+from clothcli.testing.peers.foreground import serve_in_foreground
 
 DEFAULT_PORT = 1000
 HOMING_SPEED_MM_S = 200.0

@@ -34,7 +34,7 @@ empty name when it builds the list itself), then S, and reads U packages on a ba
 The control interface also uploads a URScript program to port 30002 and waits for it to run on the
 controller; that part has no peer here (see clothcli/rig/ur_rtde.py).
 
-Run it by hand: `python -m clothcli.rig.loopback.rtde_peer 127.0.0.11` (commands on stdin, see serve_stdin).
+Run it by hand: `python -m clothcli.testing.peers.rtde_peer 127.0.0.11` (commands on stdin, see serve_stdin).
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from clothcli.rig.loopback.ur_ports import (
+from clothcli.rig.rtde_wire import HEADER, RTDE_PORT, decode_values, encode, encode_text_message, encode_values
+from clothcli.testing.peers.ur_ports import (
     DASHBOARD_PORT,
     SCRIPT_PORT,
     LineServer,
@@ -58,8 +59,7 @@ from clothcli.rig.loopback.ur_ports import (
     receive_script,
     serve_dashboard,
 )
-from clothcli.rig.loopback.ur_program import ControlProgram
-from clothcli.rig.rtde_wire import HEADER, RTDE_PORT, decode_values, encode, encode_text_message, encode_values
+from clothcli.testing.peers.ur_program import ControlProgram
 
 # RTDE robot_mode and safety_mode values (RTDE guide, "Field names and associated types")
 ROBOT_MODE_RUNNING = 7
@@ -367,7 +367,7 @@ def serve_stdin(peer: RTDEPeer, stdin, stdout) -> None:
 
     ur_rtde's constructors hold Python's GIL while they wait on the socket, so the peer cannot run in the
     same process as the driver under test (it would never get to answer): tests start it with
-    `python -m clothcli.rig.loopback.rtde_peer HOST` and steer it through stdin.
+    `python -m clothcli.testing.peers.rtde_peer HOST` and steer it through stdin.
     """
     peer.start()
     print(f"ready {peer.host} {peer.port}", file=stdout, flush=True)
@@ -417,7 +417,7 @@ class PeerProcess:
 
     def start(self) -> PeerProcess:
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "clothcli.rig.loopback.rtde_peer", self.host, *self.options],
+            [sys.executable, "-m", "clothcli.testing.peers.rtde_peer", self.host, *self.options],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
         line = self._read_line()

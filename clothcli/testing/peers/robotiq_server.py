@@ -12,7 +12,7 @@ width, gOBJ from whether it moves or stopped on the object while closing (2) or 
 status registers lag the commands as a real 2F-85's may: a read right after a write still shows the old
 command's gGTO, gSTA, gOBJ and position echo.
 
-Run it by hand: `python -m clothcli.rig.loopback.robotiq_server --host 127.0.0.3 --port 5020`.
+Run it by hand: `python -m clothcli.testing.peers.robotiq_server --host 127.0.0.3 --port 5020`.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from clothcli.rig import robotiq_protocol as rq
-from clothcli.rig.loopback.finger import KinematicFinger
-from clothcli.rig.loopback.foreground import serve_in_foreground
+from clothcli.testing.peers.finger import KinematicFinger
+from clothcli.testing.peers.foreground import serve_in_foreground
 
 
 class Robotiq2F85Model:
