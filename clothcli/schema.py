@@ -46,9 +46,6 @@ class Property:
     def chance(self) -> float:
         return 1.0 / len(self.classes)
 
-    def class_names(self) -> list[str]:
-        return [c.name for c in self.classes]
-
     def class_keys(self) -> list[str]:
         return [c.key for c in self.classes]
 

@@ -51,6 +51,7 @@ devices:
     reply_timeout_s: 1.0      # s: longest wait for a reply to a command
     motion_timeout_s: 30.0    # s: longest wait for a motion's final reply
     homing_direction: default # default | positive | negative
+    home_on_connect: true     # an unreferenced gripper is homed right after connecting, through the safety gate
   tactile:
     driver: opencv            # the GelSight Mini is a UVC camera: OpenCV over V4L2
     source: /dev/v4l/by-id/usb-GelSight_Inc_GelSight_Mini_R0B_2DDZ-43PB-video-index0  # yours: ls /dev/v4l/by-id/
@@ -66,7 +67,7 @@ devices:
     timeout_s: 2.0            # s: longest wait for one frame
     background: calibration/gsmini-2DDZ-43PB_background.png  # `clothcli calibrate gelsight` writes it
   depth:
-    driver: replay            # the Kinect 2 reaches clothcli through files: iai_kinect2's bridge (ROS)
+    driver: replay            # here the Kinect 2 reaches clothcli through files: iai_kinect2's bridge (ROS)
     frames: kinect2/depth     # saves 16-bit PNG depth (mm) here, relative to this file;
     latest: true              # each read takes the newest frame ...
     max_age_s: 1.0            # ... and refuses one older than this, s

@@ -1,6 +1,7 @@
 # The paper's rig (Yuan et al., ICRA 2018, Sec. III-A): a UR5 arm, a WSG 50 parallel gripper with a
 # Fingertip GelSight as one finger (the other finger 3D printed, curved), and a fixed Kinect 2 looking
-# down at the table at a 23.5 degree tilt.
+# down at the table at a 23.5 degree tilt. The Kinect 2 comes in through files an external recorder writes;
+# hardware/kinect2_rig.yaml opens it directly with `driver: kinect2` (libfreenect2).
 # Check it with `clothcli rig check --rig hardware/paper_rig.yaml` (moves nothing), then collect with
 # `clothcli collect --rig hardware/paper_rig.yaml ...`. Replace every address, pose and calibration
 # below with your lab's values.
@@ -53,6 +54,7 @@ devices:
     reply_timeout_s: 1.0      # s: longest wait for a reply to a command
     motion_timeout_s: 30.0    # s: longest wait for a motion's final reply
     homing_direction: default # default | positive | negative
+    home_on_connect: true     # an unreferenced gripper is homed right after connecting, through the safety gate
   tactile:
     driver: opencv            # the GelSight's camera through OpenCV (V4L2)
     source: /dev/video0       # V4L2 device path or index (0), or a video file / folder of frames
@@ -64,7 +66,7 @@ devices:
     timeout_s: 2.0            # s: longest wait for one frame
     background: calibration/fingertip-gs-01_background.png  # `clothcli calibrate gelsight` writes it
   depth:
-    driver: replay            # the Kinect 2 reaches clothcli through files: iai_kinect2's bridge (ROS)
+    driver: replay            # here the Kinect 2 reaches clothcli through files: iai_kinect2's bridge (ROS)
     frames: kinect2/depth     # saves 16-bit PNG depth (mm) here, relative to this file;
     latest: true              # each read takes the newest frame ...
     max_age_s: 1.0            # ... and refuses one older than this, s

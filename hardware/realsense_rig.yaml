@@ -50,6 +50,7 @@ devices:
     reply_timeout_s: 1.0      # s: longest wait for a reply to a command
     motion_timeout_s: 30.0    # s: longest wait for a motion's final reply
     homing_direction: default # default | positive | negative
+    home_on_connect: true     # an unreferenced gripper is homed right after connecting, through the safety gate
   tactile:
     driver: opencv            # the GelSight's camera through OpenCV (V4L2)
     source: /dev/video0       # V4L2 device path or index (0), or a video file / folder of frames

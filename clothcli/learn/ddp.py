@@ -86,10 +86,6 @@ def wrap(model: nn.Module, env: DistEnv, device: torch.device) -> nn.Module:
     return nn.parallel.DistributedDataParallel(model, device_ids=ids)
 
 
-def unwrap(model: nn.Module) -> nn.Module:
-    return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
-
-
 def all_reduce_sum(values: torch.Tensor, env: DistEnv) -> torch.Tensor:
     """Sum a CPU float tensor over the ranks (running loss and accuracy counts)."""
     if env.enabled:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 import types
 import typing
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from clothcli.errors import RigConfigError
 from clothcli.rig.config import parse_host, parse_intrinsics, parse_matrix, parse_rigid_transform
@@ -77,17 +79,18 @@ def setting(default: Any = REQUIRED, *, doc: str, factory: Callable[[], Any] | N
             minimum: float | None = None,
             maximum: float | None = None, positive: bool = False, below: float | None = None,
             read: Reader | None = None, matrix: str | None = None, type_text: str | None = None,
-            example: Any = None, missing: str | None = None, key: str | None = None) -> Any:
+            example: Any = None, missing: str | None = None, key: str | None = None, shown: bool = False) -> Any:
     """A config field: its default (none: required), a one-line meaning, its unit, and how it is checked.
 
     `minimum`/`maximum` (inclusive), `positive` (> 0) and `below` (exclusive) bound a number; `read` replaces
     the type's reader; `matrix` reads a 3x3 camera matrix (INTRINSICS) or a 4x4 rigid transform (RIGID);
     `example` is what the README block shows for a required field or one without a default; `missing` is
     the reason given when a required field is absent (default: "missing (driver X needs it)"); `key` is the
-    field's name in the rig file where it differs from the attribute's."""
+    field's name in the rig file where it differs from the attribute's; `shown` puts an optional field's example
+    in the README block as a value rather than as a comment (where the defaults need it, e.g. Robotiq `serial`)."""
     metadata = {"doc": doc, "unit": unit, "minimum": minimum, "maximum": maximum, "positive": positive,
                 "below": below, "read": read, "matrix": matrix, "type_text": type_text, "example": example,
-                "missing": missing, "key": key}
+                "missing": missing, "key": key, "shown": shown}
     if factory is not None:  # a mutable default (an array): made anew for each config
         return dataclasses.field(default_factory=factory, metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
@@ -209,6 +212,7 @@ class FieldInfo:
     default: Any  # REQUIRED where the rig file must give it
     doc: str
     example: Any = None
+    shown: bool = False
 
     @property
     def required(self) -> bool:
@@ -226,7 +230,7 @@ def describe_config(cls: type) -> list[FieldInfo]:
         default = f.default if f.default_factory is REQUIRED else f.default_factory()
         rows.append(FieldInfo(yaml_key(f), f.metadata.get("type_text") or type_text(hints[f.name], f.metadata),
                                 f.metadata.get("unit", ""), default, f.metadata.get("doc", ""),
-                                f.metadata.get("example")))
+                                f.metadata.get("example"), bool(f.metadata.get("shown"))))
     return rows
 
 
@@ -255,7 +259,7 @@ def yaml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, enum.Enum):
         return value.name.lower()
-    if isinstance(value, float):
+    if isinstance(value, (int, float)):
         return repr(value)
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(yaml_value(v) for v in value) + "]"
@@ -264,18 +268,29 @@ def yaml_value(value: Any) -> str:
     if dataclasses.is_dataclass(value):
         return "{" + ", ".join(f"{yaml_key(f)}: {yaml_value(getattr(value, f.name))}"
                                for f in dataclasses.fields(value)) + "}"
-    return str(value)
+    text = str(value)
+    try:  # a string YAML would read as something else (a serial of digits, "yes") is quoted
+        plain = yaml.safe_load(text) == text
+    except yaml.YAMLError:
+        plain = False
+    return text if plain else json.dumps(text)
 
 
 def yaml_block(kind: str, driver: str, cls: type, comment_column: int = 30) -> str:
-    """The device's block of a rig file with every field, its default (or example) and its comment."""
+    """The device's block of a rig file with every field, its default (or example) and its comment; a field
+    without a default and without an example stands commented out."""
     lines = [f"{kind}:", f"  driver: {driver}"]
     for row in describe_config(cls):
-        shown = row.example if row.required or (row.default is None and row.example is not None) else row.default
-        text = f"  {row.name}: {yaml_value(shown)}"
-        if not row.required and row.default is None:
-            text = f"  # {row.name}: {yaml_value(shown) if row.example is not None else ''}".rstrip()
-        note = "required" if row.required else ""
-        comment = "; ".join(part for part in (note, f"{row.unit}: {row.doc}" if row.unit else row.doc) if part)
+        shown = row.example if row.required or row.default is None else row.default
+        if isinstance(shown, np.ndarray):
+            shown = shown.tolist()
+        matrix = isinstance(shown, list) and bool(shown) and all(isinstance(r, list) for r in shown)
+        value = "" if matrix else f" {yaml_value(shown)}" if shown is not None or row.required else ""
+        active = row.required or row.default is not None or row.shown
+        text = f"  {row.name}:{value}" if active else f"  # {row.name}:{value}"
+        comment = "; ".join(p for p in ("required" if row.required else "",
+                                        f"{row.unit}: {row.doc}" if row.unit else row.doc) if p)
         lines.append(f"{text:<{comment_column}}# {comment}" if len(text) < comment_column else f"{text}  # {comment}")
+        if matrix:
+            lines.extend(f"    {'# ' if text.lstrip().startswith('#') else ''}- {yaml_value(r)}" for r in shown)
     return "\n".join(lines)

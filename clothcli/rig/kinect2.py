@@ -62,8 +62,8 @@ class Kinect2Config:
     serial: str | None = setting(None, doc="which Kinect, when several are plugged in (`rig find` lists them)",
                                  read=read_serial_number, type_text="str | null", example="000000000000")
     rgb: bool = setting(False, doc="also the colour camera, registered to the 512x424 depth image")
-    pipeline: Pipeline = setting(Pipeline.CPU, doc="libfreenect2's depth decoder (opengl, opencl, cuda: faster, "
-                                 "where libfreenect2 was built with them)")
+    pipeline: Pipeline = setting(Pipeline.CPU, doc="libfreenect2's depth decoder (the others are faster, where "
+                                 "built)")
     warmup_frames: int = setting(5, doc="frames discarded after the streams start", minimum=0)
     timeout_s: float = setting(2.0, unit="s", doc="longest wait for one frame (and for opening the device)",
                                positive=True)
@@ -101,6 +101,7 @@ class Kinect2Camera(DeviceDriver):
     """DepthCamera over libfreenect2. connect() opens the device, starts its streams and warms up."""
 
     live = True
+    link_attribute = "_device"
 
     def __init__(self, config: Kinect2Config, lib: Any):
         super().__init__(config)
@@ -118,10 +119,6 @@ class Kinect2Camera(DeviceDriver):
     @property
     def where(self) -> str:
         return f"Kinect v2 {self.serial or self.config.serial or ''}".rstrip()
-
-    @property
-    def is_connected(self) -> bool:
-        return self._device is not None
 
     def _call(self, fn: Callable[[], Any], what: str) -> Any:
         finished, value = self._reader.call(fn, self.config.timeout_s)

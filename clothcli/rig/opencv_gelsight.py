@@ -77,8 +77,8 @@ class GelSightConfig:
     timeout_s: float = setting(2.0, unit="s", doc="longest wait for one frame", positive=True)
     realtime: bool = setting(True, doc="pace files and folders to fps")
     loop: bool = setting(True, doc="restart files and folders at their end")
-    background: Path | None = setting(None, doc="the no-contact frame (PNG) `clothcli calibrate gelsight` writes",
-                                      example="calibration/gelsight_background.png")
+    background: Path | None = setting(None, doc="no-contact frame (PNG) from `clothcli calibrate gelsight`",
+                                      example="calibration/gel_background.png")
     fourcc: str | None = setting(None, doc="stream format asked of V4L2 before the size", read=_read_fourcc,
                                  type_text="str | null", example="MJPG")
     crop_fraction: float = setting(0.0, doc="of width and height, cut off each side before anything else",
@@ -157,6 +157,8 @@ class _CaptureSource:
 class OpenCVGelSight(DeviceDriver):
     """TactileSensor over OpenCV. connect() opens and warms up; read() gives RGB frames at the sensor's rate."""
 
+    where_format, link_attribute = "GelSight {sensor_id} ({source!r})", "_source"
+
     def __init__(self, config: GelSightConfig):
         super().__init__(config)
         self.sensor_id = config.sensor_id
@@ -168,14 +170,6 @@ class OpenCVGelSight(DeviceDriver):
         self.frame_shape: tuple[int, int] | None = None  # as recorded (after crop and resize)
         self.source_shape: tuple[int, int] | None = None  # as the source delivers it
         self.background_rgb: np.ndarray | None = None
-
-    @property
-    def where(self) -> str:
-        return f"GelSight {self.sensor_id} ({self.config.source!r})"
-
-    @property
-    def is_connected(self) -> bool:
-        return self._source is not None
 
     def _open(self) -> None:
         source = self.config.source

@@ -51,6 +51,8 @@ def intrinsics_to_K(intrinsics: Any) -> np.ndarray:
 
 
 class RealSenseCamera(DeviceDriver):
+    link_attribute = "_pipeline"
+
     def __init__(self, config: RealSenseConfig, rs_module: Any):
         super().__init__(config)
         self.rs = rs_module
@@ -64,10 +66,6 @@ class RealSenseCamera(DeviceDriver):
     @property
     def where(self) -> str:
         return f"RealSense {self.config.serial}" if self.config.serial else "RealSense"
-
-    @property
-    def is_connected(self) -> bool:
-        return self._pipeline is not None
 
     def _open(self) -> None:
         rs, cfg = self.rs, self.config

@@ -108,8 +108,8 @@ class ReplayConfig:
     """Recorded depth frames (16-bit PNG in mm, or .npy in m) replayed, or a folder a recorder keeps writing."""
 
     frames: Path = setting(doc="the folder of frames, relative to the rig file", example="kinect2/depth")
-    camera: Path | None = setting(None, doc="camera.yaml / camera.json with K and T_cam_to_world (default: the "
-                                  "one beside the frames)", example="kinect2/camera.yaml")
+    camera: Path | None = setting(None, doc="camera file with K and T_cam_to_world (default: the one beside "
+                                  "the frames)", example="camera.yaml")
     K: np.ndarray | None = setting(None, unit="px", doc="intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], "
                                    "instead of a camera file", matrix=INTRINSICS)
     T_cam_to_world: np.ndarray | None = setting(None, unit="m", doc="camera to world, with K", matrix=RIGID)
@@ -137,7 +137,7 @@ class ReplayDepthCamera(DeviceDriver):
         super().__init__(config)
         self.folder, self.camera = config.frames, camera
         self.live = config.latest  # a replay is paced by nothing; a followed recorder is a live camera
-        self._files: list[Path] = []
+        self._files: list[Path] | None = None  # the frames, while connected
         self._index = 0
         self._t0 = 0.0
         self._shape: tuple[int, int] | None = None
@@ -145,25 +145,22 @@ class ReplayDepthCamera(DeviceDriver):
     def _scan(self) -> list[Path]:
         return sorted(p for p in self.folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
 
-    where = "replay depth"
-
-    @property
-    def is_connected(self) -> bool:
-        return bool(self._files)
+    where_format, link_attribute = "replay depth", "_files"
 
     def _open(self) -> None:
         if not self.folder.is_dir():
             raise DeviceError(f"replay depth: no such folder {self.folder}")
-        self._files = self._scan()
-        if not self._files:
+        files = self._scan()
+        if not files:
             raise DeviceError(f"replay depth: {self.folder} holds no .png or .npy depth frames")
+        self._files = files
         self._index, self._t0, self._shape = 0, time.monotonic(), None
 
     def _drop(self) -> None:
-        self._files = []
+        self._files = None
 
     def read(self) -> DepthFrame:
-        if not self._files:
+        if self._files is None:
             raise self.not_connected()
         path = self._newest() if self.latest else self._next()
         return self._finish(path, load_depth_frame(path, self.camera.depth_unit_m))
@@ -198,7 +195,7 @@ class ReplayDepthCamera(DeviceDriver):
 
     def info(self) -> DeviceInfo:
         return DeviceInfo(kind="depth", driver="replay", model="recorded depth frames", version="",
-                          details={"folder": str(self.folder), "frames": len(self._files),
+                          details={"folder": str(self.folder), "frames": len(self._files or []),
                                    "depth_unit_m": self.camera.depth_unit_m})
 
 

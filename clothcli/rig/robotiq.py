@@ -56,17 +56,17 @@ class RobotiqConfig:
     transport: Transport = setting(Transport.RTU, doc="rtu: the gripper's serial line; tcp: a Modbus TCP gateway")
     host: str | None = setting(None, doc="the gateway's address (transport tcp)", example="192.168.1.30")
     port: int = setting(502, doc="the gateway's TCP port (transport tcp)", minimum=1, maximum=65535)
-    serial: str | None = setting(None, doc="the serial port (transport rtu)", example="/dev/ttyUSB0")
+    serial: str | None = setting(None, doc="the serial port (transport rtu)", example="/dev/ttyUSB0", shown=True)
     baudrate: int = setting(rq.DEFAULT_BAUDRATE, unit="bit/s", doc="serial line speed (8N1)", minimum=1)
     device_id: int = setting(rq.DEFAULT_DEVICE_ID, doc="Modbus unit id", minimum=1, maximum=247)
     timeout_s: float = setting(0.5, unit="s", doc="longest wait for one Modbus reply", positive=True)
     retries: int = setting(1, doc="Modbus retries of a request", minimum=0)
     activation_timeout_s: float = setting(10.0, unit="s", doc="longest wait for the activation (home)", positive=True)
-    home_on_connect: bool = setting(True, doc="activate a gripper that is not activated right after connecting, "
-                                    "through the safety gate (the fingers open and close fully)")
+    home_on_connect: bool = setting(True, doc="activate it after connecting if it is not, through the gate "
+                                    "(fingers move)")
     motion_timeout_s: float = setting(10.0, unit="s", doc="longest wait for a move to end", positive=True)
-    move_force_n: float = setting(20.0, unit="N", doc="force of plain moves and releases (20-235; checked "
-                                  "against limits.max_grip_force_n)", positive=True)
+    move_force_n: float = setting(20.0, unit="N", doc="force of plain moves and releases, 20-235 (<= "
+                                  "limits.max_grip_force_n)", positive=True)
     stroke_mm: float = setting(rq.Calibration.stroke_mm, unit="mm", doc="opening at position_open", positive=True)
     position_open: int = setting(rq.Calibration.position_open, doc="position byte when fully open", minimum=0)
     position_closed: int = setting(rq.Calibration.position_closed, doc="position byte when the fingers touch",
@@ -90,6 +90,8 @@ class RobotiqConfig:
 
 
 class Robotiq2F85Gripper(DeviceDriver):
+    link_attribute = "_client"
+
     def __init__(self, make_client: Callable[[], Any], where: str, config: RobotiqConfig | None = None, *,
                  clock_s: Callable[[], float] = time.monotonic, **fields):
         """`make_client` opens the Modbus client; `config`, or its fields by keyword (`activation_timeout_s=2`)."""
@@ -104,10 +106,6 @@ class Robotiq2F85Gripper(DeviceDriver):
     @property
     def where(self) -> str:
         return self._where
-
-    @property
-    def is_connected(self) -> bool:
-        return self._client is not None
 
     # --- connection ------------------------------------------------------------------------------------------
 

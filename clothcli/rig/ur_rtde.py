@@ -264,7 +264,7 @@ class URConfig:
     base: BaseInWorld = setting(BaseInWorld(), doc="where the robot base sits (its z axis vertical)",
                                 key="base_in_world")
     tcp_offset: tuple[float, float, float, float, float, float] | None = setting(
-        None, unit="m, rad", doc="flange to fingertip centre [x, y, z, rx, ry, rz] (unset: the pendant's TCP)",
+        None, unit="m/rad", doc="flange to fingertip centre [x, y, z, rx, ry, rz] (unset: the pendant's)",
         example=[0.0, 0.0, 0.21, 0.0, 0.0, 0.0])
     max_tilt_deg: float = setting(5.0, unit="deg", doc="refuse a TCP pose tilted more than this from pointing "
                                   "down", positive=True)
@@ -274,6 +274,8 @@ class URConfig:
 class URArm(DeviceDriver):
     """One UR arm; connect() takes control (receive + control), connect_readonly() only listens."""
 
+    where_format, link_attribute = "UR controller {host}", "_receive"
+
     def __init__(self, config: URConfig, workspace: Workspace, limits: Limits):
         super().__init__(config)
         self.workspace, self.limits = workspace, limits
@@ -282,14 +284,6 @@ class URArm(DeviceDriver):
         self._hello: ControllerHello | None = None
         self._last_timestamp = -1.0
         self._last_fresh = 0.0
-
-    @property
-    def where(self) -> str:
-        return f"UR controller {self.config.host}"
-
-    @property
-    def is_connected(self) -> bool:
-        return self._receive is not None
 
     # connection -------------------------------------------------------------------------------------------
     def connect_readonly(self) -> None:

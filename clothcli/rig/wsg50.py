@@ -44,15 +44,17 @@ class Wsg50Config:
     grasp_part_width_mm: float = setting(0.0, unit="mm", doc="the grasp command's part width (0: close onto "
                                          "whatever is there)", minimum=0.0)
     homing_direction: HomingDirection = setting(HomingDirection.DEFAULT, doc="which end stop homing runs to")
-    ack_fast_stop_on_connect: bool = setting(True, doc="acknowledge a FAST STOP left by a dropped link when "
-                                             "connecting (any other fault is refused)")
-    home_on_connect: bool = setting(True, doc="home a gripper that is not referenced right after connecting, "
-                                    "through the safety gate (the fingers move)")
-    move_force_n: float = setting(20.0, unit="N", doc="force limit set for pre-positions, releases and homing "
-                                  "(checked against limits.max_grip_force_n)", positive=True)
+    ack_fast_stop_on_connect: bool = setting(True, doc="acknowledge a FAST STOP a dropped link left (other faults "
+                                             "are refused)")
+    home_on_connect: bool = setting(True, doc="home an unreferenced gripper after connecting, through the gate "
+                                    "(fingers move)")
+    move_force_n: float = setting(20.0, unit="N", doc="force limit of pre-positions, releases, homing (<= "
+                                  "limits.max_grip_force_n)", positive=True)
 
 
 class Wsg50Gripper(DeviceDriver):
+    where_format, link_attribute = "WSG 50 at {host}:{port}", "_sock"
+
     def __init__(self, config: Wsg50Config | str, port: int | None = None, *,
                  clock_s: Callable[[], float] = time.monotonic, **fields):
         """`Wsg50Gripper(Wsg50Config(...))`, or the config's fields: `Wsg50Gripper(host, port, reply_timeout_s=...)`."""
@@ -69,14 +71,6 @@ class Wsg50Gripper(DeviceDriver):
         self._replies: dict[int, deque[Reply]] = defaultdict(deque)
         self._motion: int | None = None  # command id of the motion whose final reply is still due
         self._aborted: set[int] = set()  # motions we stopped: their E_CMD_ABORTED reply is expected, not a fault
-
-    @property
-    def where(self) -> str:
-        return f"WSG 50 at {self.host}:{self.port}"
-
-    @property
-    def is_connected(self) -> bool:
-        return self._sock is not None
 
     # --- connection ------------------------------------------------------------------------------------------
 

@@ -9,6 +9,7 @@ faults.py) are raised here, at the moment the real device would fail.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from clothcli.rig.device import DeviceDriver
@@ -200,21 +201,10 @@ class SimDepth(_SimDevice):
         return DepthFrame(depth, world.K.copy(), world.T_cam_to_world.copy(), world.rgb_image(), world.clock_s)
 
 
-@register("arm", SIM_DRIVER, SimArmConfig, simulated=True)
-def make_arm(config: SimArmConfig, context: RigContext) -> SimArm:
-    return SimArm(config, shared_world(context))
+def _builder(device_class: type) -> Callable[[Any, RigContext], _SimDevice]:
+    return lambda config, context: device_class(config, shared_world(context))
 
 
-@register("gripper", SIM_DRIVER, SimGripperConfig, simulated=True)
-def make_gripper(config: SimGripperConfig, context: RigContext) -> SimGripper:
-    return SimGripper(config, shared_world(context))
-
-
-@register("tactile", SIM_DRIVER, SimTactileConfig, simulated=True)
-def make_tactile(config: SimTactileConfig, context: RigContext) -> SimTactile:
-    return SimTactile(config, shared_world(context))
-
-
-@register("depth", SIM_DRIVER, SimDepthConfig, simulated=True)
-def make_depth(config: SimDepthConfig, context: RigContext) -> SimDepth:
-    return SimDepth(config, shared_world(context))
+for _kind, _config, _device in (("arm", SimArmConfig, SimArm), ("gripper", SimGripperConfig, SimGripper),
+                                ("tactile", SimTactileConfig, SimTactile), ("depth", SimDepthConfig, SimDepth)):
+    register(_kind, SIM_DRIVER, _config, simulated=True)(_builder(_device))

@@ -40,11 +40,6 @@ class TrialLocation:
     tar_path: str | None = None
     members: tuple[tuple[str, int, int], ...] = ()
 
-    def file_names(self) -> list[str]:
-        if self.folder is not None:
-            return sorted(p.name for p in Path(self.folder).iterdir() if p.is_file())
-        return sorted(name for name, _, _ in self.members)
-
 
 @dataclass
 class DatasetIndex:

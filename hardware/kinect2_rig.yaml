@@ -1,0 +1,76 @@
+# The paper's rig with its Kinect 2 opened directly through libfreenect2 (`driver: kinect2`): everything but
+# `devices.depth` is hardware/paper_rig.yaml (see its comments). Needs the optional extras:
+# pip install 'clothcli[ur,kinect2]', with libfreenect2 built and installed first (see the README).
+# Find the Kinect's serial with `clothcli rig find`; check with `clothcli rig check --rig hardware/kinect2_rig.yaml`.
+#
+# World frame: x-y is the table plane, z up, table surface at z = 0, metres; angles in radians.
+name: kinect2-rig
+workspace:                    # every TCP target must lie in this box (world frame, metres)
+  x_m: [-0.40, 0.40]
+  y_m: [-0.35, 0.35]
+  z_m: [0.0, 0.40]            # the procedure never goes below procedure.min_tcp_height_m either
+limits:                       # every command is checked against these before it is sent
+  max_speed_m_s: 0.25         # linear TCP speed of any move, m/s
+  max_accel_m_s2: 1.0         # linear TCP acceleration, m/s^2
+  max_grip_force_n: 40.0      # N; the WSG 50 can do 80 N, the GelSight elastomer should not see more
+  max_gripper_speed_mm_s: 420.0  # finger speed, mm/s (the WSG 50's maximum)
+  max_width_mm: 110.0         # opening, mm (the WSG 50's stroke)
+procedure:                    # the gripping iteration (see hardware/sim.yaml for every field)
+  safe_height_m: 0.15         # TCP height between grips, m
+  approach_speed_m_s: 0.10    # m/s
+  descent_speed_m_s: 0.005    # the paper's 5 mm/s descent, m/s
+  accel_m_s2: 0.3             # m/s^2
+  descent_below_top_m: 0.012  # how far below the wrinkle's top the fingertips go, m
+  min_tcp_height_m: 0.004     # never lower than this above the table, m
+  open_width_mm: 60.0         # pre-grip opening, mm
+  close_speed_mm_s: 5.0       # slow, even closure (5 mm/s is the WSG 50's slowest finger speed), mm/s
+  grip_force_threshold_n: 20.0  # closure stops at this force (the paper: motor current threshold), N
+  max_frames: 60              # give up a closure after this many GelSight frames
+  max_consecutive_faults: 3   # stop the session after this many faulted iterations in a row
+devices:
+  arm:
+    driver: ur_rtde           # needs the optional extra: pip install 'clothcli[ur]'
+    host: 192.168.1.10        # the controller's IP address (RTDE port 30004 is fixed)
+    frequency_hz: 125         # RTDE rate, Hz (a CB3 UR5 streams at most 125 Hz; e-Series 500)
+    timeout_s: 3.0            # s: handshakes, each ur_rtde call, longest gap in the data, a move's margin
+    control_timeout_s: 10.0   # s: the control interface's start (ur_rtde waits up to 5 s for its script)
+    base_in_world:            # the robot base in the world frame; its z axis must be vertical
+      x_m: 0.0                # m
+      y_m: 0.55               # m: base behind the table, opposite the camera
+      z_m: 0.0                # m: base flange height above the table surface
+      yaw_rad: -1.5707963     # rad: base x axis heading in the world frame
+    tcp_offset: [0.0, 0.0, 0.21, 0.0, 0.0, 0.0]  # flange -> fingertip centre [x, y, z m, rx, ry, rz rad];
+                              # tool z along the fingers, tool x along the closing direction (measure yours)
+    max_tilt_deg: 5.0         # deg: refuse a TCP pose tilted more than this from pointing down
+    stop_decel_m_s2: 2.0      # m/s^2: deceleration of stop()
+  gripper:
+    driver: wsg50             # the WSG 50's native binary command set over TCP
+    host: 192.168.1.20        # the gripper's IP address
+    port: 1000                # TCP port (the WSG 50's default)
+    connect_timeout_s: 2.0    # s
+    reply_timeout_s: 1.0      # s: longest wait for a reply to a command
+    motion_timeout_s: 30.0    # s: longest wait for a motion's final reply
+    homing_direction: default # default | positive | negative
+    home_on_connect: true     # an unreferenced gripper is homed right after connecting, through the safety gate
+  tactile:
+    driver: opencv            # the GelSight's camera through OpenCV (V4L2)
+    source: /dev/video0       # V4L2 device path or index (0), or a video file / folder of frames
+    sensor_id: fingertip-gs-01  # the elastomer in use: change it whenever the gel is replaced
+    width: 640                # pixels
+    height: 480               # pixels
+    fps: 30.0                 # frames per second (the paper's 30 Hz)
+    warmup_frames: 10         # frames discarded after opening (auto exposure settles)
+    timeout_s: 2.0            # s: longest wait for one frame
+    background: calibration/fingertip-gs-01_background.png  # `clothcli calibrate gelsight` writes it
+  depth:
+    driver: kinect2           # the Kinect 2 through libfreenect2: 512 x 424 depth in metres, its own intrinsics
+    # serial: "003415165047"  # which Kinect, when several are plugged in (`clothcli rig find` lists them)
+    rgb: false                # true: also its colour camera, registered to the depth image
+    pipeline: cpu             # libfreenect2's depth decoder: cpu | opengl | opencl | cuda (as it was built)
+    warmup_frames: 5          # frames discarded after the streams start
+    timeout_s: 2.0            # s: longest wait for one frame
+    T_cam_to_world:           # T_K2W: Kinect (OpenCV axes, un-mirrored: x right, y down, z forward) -> world, m.
+      - [1.000000, 0.000000, 0.000000, 0.000000]   # 1.06 m above the table, tilted 23.5 degrees,
+      - [0.000000, -0.917060, 0.398749, -0.460901]  # optical axis through the world origin
+      - [0.000000, -0.398749, -0.917060, 1.060000]
+      - [0.000000, 0.000000, 0.000000, 1.000000]
