@@ -68,7 +68,7 @@ class RigContext:
     garment_id: int | None = None
     garment_seed: int = 0  # the simulated garment generator's seed (catalog garments.sim_seed)
     shared: dict[str, Any] = field(default_factory=dict)  # state a family's devices share (the simulator's World)
-    _clock: Callable[[], float] = time.monotonic
+    _clock: Callable[[], float] = field(default=time.monotonic, repr=False)
 
     def clock_s(self) -> float:
         """The rig's time base for host-side timestamps: the host's monotonic clock, unless a family runs on a
@@ -149,7 +149,7 @@ def parse_device_config(spec: DeviceSpec, rig_path: str = "<rig>") -> Any:
     return parse_driver_config(entry.config, spec.params, driver=spec.driver, at=_at(spec, rig_path), rig_dir=rig_dir)
 
 
-def build_device(spec: DeviceSpec, context: RigContext) -> Any:
+def build_device(spec: DeviceSpec, context: RigContext) -> Device:
     """The device a rig file describes; an arm or a gripper behind the safety gate (the raw driver is private)."""
     entry = driver(spec.kind, spec.driver)
     config = parse_device_config(spec, context.config.path)
