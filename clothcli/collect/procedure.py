@@ -22,7 +22,7 @@ import numpy as np
 from clothcli.collect.policies import GripPolicy
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.perception.candidates import CandidateParams, Candidates, wrinkle_candidates
-from clothcli.perception.contact import judge_contact
+from clothcli.perception.contact import judge_contact, stored_verdict
 from clothcli.perception.patch import PATCH_PIXELS, PATCH_SIZE_M, crop_patch
 from clothcli.perception.world_frame import DEFAULT_RESOLUTION_MM, GridSpec, WorldGrid, depth_to_world_grid
 from clothcli.rig.config import RigConfig
@@ -290,6 +290,9 @@ def _record(rig: Rig, index: int, ctx: IterationContext, progress: _Progress, st
     attrs["closure_frames"] = progress.closure_frames
     attrs["dropped_frames"] = progress.dropped_frames
     attrs["depth_retries"] = progress.depth_retries
+    truth = getattr(rig.context.shared.get("world"), "ground_truth", None)  # a simulated rig's grip, for reports
+    if callable(truth):
+        attrs.update(truth())
     return IterationRecord(
         garment_id=ctx.garment_id, session_id=ctx.session_id, iteration_index=index,
         rig_name=rig.config.name, sensor_id=ctx.sensor_id, frames_rgb=frames,
@@ -311,6 +314,7 @@ def _record(rig: Rig, index: int, ctx: IterationContext, progress: _Progress, st
                        else None),
         descent_z_m=target.grip.z_m if target else math.nan,
         attrs=attrs,
+        **stored_verdict(verdict),
     )
 
 
