@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from typer.core import TyperCommand, TyperGroup
 
-from clothcli.errors import ClothError, NotAvailableError
+from clothcli.errors import ClothError
 from clothcli.store.catalog import Catalog
 
 DEFAULT_DATA_DIR = "./clothdata"
@@ -73,10 +73,6 @@ def check_seed(value: int | None, option: str = "--seed") -> int | None:
     if value is not None and not 0 <= value < SEED_LIMIT:
         raise ClothError(f"{option} must lie in 0 .. {SEED_LIMIT - 1} (0 <= s < 2^32), got {value}")
     return value
-
-
-def not_yet(what: str) -> None:
-    raise NotAvailableError(f"{what} is not yet available in this version of clothcli")
 
 
 def parse_garment_id(text: str) -> int:
