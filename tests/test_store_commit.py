@@ -277,8 +277,8 @@ def _durable_writes(monkeypatch) -> list[tuple[str, str]]:
 
 
 def _writers(tmp_path: Path):
-    from clothcli.learn.checkpoint import save_checkpoint
     from clothcli.learn.cache import CacheSpec, FrameCache
+    from clothcli.learn.checkpoint import save_checkpoint
     from clothcli.learn.splits import Split
     from clothcli.schema import load_schema
     from clothcli.store.labels_csv import export_labels_csv
