@@ -22,7 +22,9 @@ HOST = "127.0.0.3"
 LIMITS_2F85 = {"max_width_mm": 85.0, "max_gripper_speed_mm_s": 150.0}
 
 
-def tcp_gripper(port: int, timeout_s: float = 0.5) -> Robotiq2F85Gripper:
+def tcp_gripper(port: int, timeout_s: float = 2.0) -> Robotiq2F85Gripper:
+    # 2 s per reply: a loaded 2-core machine can stall the peer's thread for half a second (seen in CI),
+    # and no test here is about how long a reply may take (the lag under test is 20 ms)
     return Robotiq2F85Gripper(lambda: ModbusTcpClient(HOST, port=port, timeout=timeout_s, retries=0,
                                                       reconnect_delay=0), f"2F-85 at {HOST}:{port}",
                               activation_timeout_s=2.0, motion_timeout_s=3.0)

@@ -40,12 +40,13 @@ PRESETS = {
     "small": Preset(garments=8, iterations=6, tactile_size=(320, 240)),
 }
 
-# Size and time of one simulated iteration, measured on the default rig (README, `## Collecting`): frames
-# deflate to ~0.8 of their raw 3 bytes per pixel, ~0.63 MB per iteration is the rest (depth image, patch,
-# background); the full preset averaged 13.7 frames per iteration, the paper's rig records 10-25. Time: one
-# core of this project's 2-core machine, quiet. Estimates err high: they guard the disk.
-FRAMES_PER_ITERATION = 14
-FRAME_BYTES_PER_PIXEL = 3 * 0.8
+# Size and time of one simulated iteration, measured on the default rig: format 2 stores frames raw (3 bytes
+# per pixel, a checksum per chunk); ~0.63 MB per iteration is the rest (the deflated depth image, patch,
+# background). Frames per iteration: 26.6 on average, 9 to 60, over 36 iterations of `sim dataset --garments 6
+# --iterations 6 --seed 3` (slipped grips record the longest closures); the paper's rig records 10-25. Time:
+# one core of this project's 2-core machine, quiet. Estimates err high: they guard the disk.
+FRAMES_PER_ITERATION = 30
+FRAME_BYTES_PER_PIXEL = 3.0
 ITERATION_OVERHEAD_BYTES = 0.63e6
 ITERATION_SECONDS = 0.12
 ITERATION_SECONDS_PER_PIXEL = 0.2e-6
