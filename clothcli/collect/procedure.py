@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from clothcli.collect.onset import ContactOnset
 from clothcli.collect.policies import GripPolicy
 from clothcli.errors import DeviceError, SafetyError
 from clothcli.perception.candidates import CandidateParams, Candidates, wrinkle_candidates
@@ -43,7 +44,8 @@ class PerceptionSettings:
     reach_margin_m: float = 0.02  # candidates this close to the workspace's x-y border are not gripped
     candidates: CandidateParams = field(default_factory=CandidateParams)
     keep_depth_image: bool = True  # store the raw range image in the file (for re-running perception)
-    contact_force_n: float = 0.2  # the gripper force that marks the start of contact
+    contact_force_n: float = 0.2  # least rise of the gripper force over the free travel's that marks contact
+    contact_confirm_readings: int = 2  # readings in a row above it (collect/onset.py: a ripple spike is not contact)
     pre_contact_frames: int = 4  # blank frames kept before contact (the paper's thin-cloth sequences)
     depth_retries: int = 2  # a missing depth frame is read again this often before it is a fault
 
@@ -138,18 +140,22 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
     """Close at constant speed to the force threshold, one GelSight frame and one gripper reading per step.
 
     The sensor streams through the whole closure, but the record keeps the frames from a few before
-    contact (gripper force above `contact_force_n`) to the stop: the 10-25 frames the paper describes,
-    whatever the free travel before the fingers meet the cloth. `max_frames` caps the kept frames; the
-    whole closure is capped by the time the fingers need to close from `start_width_mm`.
+    contact (the gripper force risen above its free-travel level and noise, `collect/onset.py`) to the
+    stop: the 10-25 frames the paper describes, whatever the free travel before the fingers meet the cloth.
+    `max_frames` caps the kept frames; the whole closure is capped by the time the fingers need to close
+    from `start_width_mm`.
     """
     proc = rig.config.procedure
     fps = float(getattr(rig.tactile, "fps", 30.0)) or 30.0
     closure_cap = int(math.ceil(start_width_mm / proc.close_speed_mm_s * fps)) + 30
-    before: deque[tuple[np.ndarray, float, float, float]] = deque(maxlen=max(settings.pre_contact_frames, 0) or None)
+    onset = ContactOnset(settings.contact_force_n, max(settings.contact_confirm_readings, 1))
+    # the frames before the first reading of a confirmed contact, and those of its confirmation
+    keep_before = max(settings.pre_contact_frames, 0) + onset.confirm - 1
+    before: deque[tuple[np.ndarray, float, float, float]] = deque(maxlen=keep_before or None)
     progress.stage = "gripper closure start"
     t0 = rig.gripper.read().time_s
     rig.gripper.start_grasp(proc.close_speed_mm_s, proc.grip_force_threshold_n)
-    touching = moved = False
+    moved = False
     last_time_s = None
     while True:
         progress.stage = "GelSight frame during closure"
@@ -162,11 +168,10 @@ def _close_and_record(rig: Rig, progress: _Progress, settings: PerceptionSetting
         progress.closure_frames += 1
         sample = (np.asarray(frame.image_rgb, np.uint8), float(frame.time_s) - t0, float(reading.width_mm),
                   float(reading.force_n))
-        touching = touching or reading.force_n > settings.contact_force_n or reading.blocked
-        if touching:
+        if onset.update(float(reading.force_n), bool(reading.blocked)):
             _keep(progress, [*before, sample])
             before.clear()
-        elif settings.pre_contact_frames > 0:
+        elif keep_before > 0:
             before.append(sample)
         if reading.blocked:
             progress.blocked = True
