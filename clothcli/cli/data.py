@@ -89,10 +89,12 @@ def sessions_cmd(
     with open_catalog(ctx, create=False, readonly=None) as catalog:
         rows = catalog.session_summaries(garment_id, kind)
     table = Table(title=f"sessions in {catalog.root}", title_justify="left", box=box.SIMPLE_HEAD)
+    session_width = max((len(r["session_id"]) for r in rows), default=7)
     for col in ("session", "garment", "kind", "status", "iters", "contact", "valid", "invalid", "unrev", "faults",
-                "started"):
+                "started"):  # the ids are what a user copies: never cut, whatever the terminal's width
         table.add_column(col, justify="left" if col in ("session", "kind", "status", "started") else "right",
-                         no_wrap=True)
+                         no_wrap=col == "session", min_width=session_width if col == "session" else None,
+                         overflow="fold")
     for r in rows:
         iters = f"{r['iterations']}/{r['planned_iterations']}" if r["planned_iterations"] else str(r["iterations"])
         table.add_row(r["session_id"], str(r["garment_id"]), r["kind"], r["status"], iters, str(r["contact"]),
@@ -115,9 +117,10 @@ def iterations_cmd(
                                "(`clothcli data sessions` lists them)")
         rows = catalog.iterations(session_id=session)
     table = Table(title=f"session {session}", title_justify="left", box=box.SIMPLE_HEAD)
+    widths = {"id": max((len(str(r.id)) for r in rows), default=2), "ref": max((len(r.ref) for r in rows), default=3)}
     for col in ("id", "ref", "outcome", "contact", "score", "frames", "review", "usable", "file"):
-        table.add_column(col, justify="right" if col in ("id", "score", "frames") else "left", no_wrap=col != "file",
-                         overflow="fold")
+        table.add_column(col, justify="right" if col in ("id", "score", "frames") else "left", no_wrap=col in widths,
+                         min_width=widths.get(col), overflow="fold")  # ids never cut, whatever the width
     for r in rows:
         table.add_row(str(r.id), r.ref, r.outcome, "yes" if r.contact else "no", f"{r.contact_score:.3f}",
                       str(r.n_frames), r.review_state if r.review_source != "auto" else f"{r.review_state} (auto)",
