@@ -174,4 +174,5 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     model = load_model(tmp_path / "m")
     assert GRIP_HEAD in model.keys
     prediction = predict_iteration(model, data / sorted(poor)[0])
-    assert prediction.get(GRIP_HEAD).class_name in ("poor", "good")
+    assert 0.0 <= prediction.grip_quality <= 1.0 and GRIP_HEAD in prediction.probabilities()
+    assert [p.key for p in prediction.properties] == schema.keys()

@@ -92,10 +92,7 @@ class Trial:
     grip_quality: str = ""  # the simulator's ground truth ('good', or the causes of a poor grip); '' on a real rig
 
     def view(self) -> TrialView:
-        probs = None
-        if self.prediction is not None:
-            probs = {p.key: np.asarray(p.probabilities, np.float64) for p in self.prediction.properties}
-        return TrialView(self.contact, probs)
+        return TrialView(self.contact, None if self.prediction is None else self.prediction.probabilities())
 
     @property
     def confidence(self) -> float | None:

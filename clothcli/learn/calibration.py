@@ -85,7 +85,12 @@ def given_good_grip(probs: dict[str, np.ndarray], quality_key: str) -> dict[str,
     if quality_key not in probs:
         return dict(probs)
     q = float(np.asarray(probs[quality_key], np.float64)[-1])
-    return {k: q * np.asarray(p, np.float64) + (1.0 - q) / len(p) for k, p in probs.items() if k != quality_key}
+    return {k: discounted(np.asarray(p, np.float64), len(p), q) for k, p in probs.items() if k != quality_key}
+
+
+def discounted(p, n_classes: int, p_good: float):
+    """P(class) over C classes when the touch was good with probability `p_good` (else uniform)."""
+    return p_good * p + (1.0 - p_good) / n_classes
 
 
 def temperatures_of(doc: dict[str, Any]) -> dict[str, float]:

@@ -19,10 +19,10 @@ import numpy as np
 import torch
 
 from clothcli.errors import ModelError, RecordingError
-from clothcli.learn.calibration import given_good_grip, temperatures_of
+from clothcli.learn.calibration import discounted, given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
-from clothcli.learn.options import GRIP_CLASSES, GRIP_QUALITY_CLASSES
+from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
@@ -65,12 +65,24 @@ class Prediction:
     max_contact_index: int | None = None
     n_frames: int = 0
     combined_from: int = 0
+    grip_quality: float | None = None  # P(the touch gave good data), a model with the grip-quality head only
     confident: bool | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
-        probs = given_good_grip({p.key: np.asarray(p.probabilities) for p in self.properties}, GRIP_HEAD)
-        top = float(np.max(probs[CONFIDENCE_PROPERTY])) if CONFIDENCE_PROPERTY in probs else None
-        self.confident = None if top is None else bool(top >= CONFIDENCE_THRESHOLD)
+        top = next((p for p in self.properties if p.key == CONFIDENCE_PROPERTY), None)
+        if top is None:
+            self.confident = None
+            return
+        sure = top.probability if self.grip_quality is None else discounted(top.probability, len(top.probabilities),
+                                                                             self.grip_quality)
+        self.confident = bool(sure >= CONFIDENCE_THRESHOLD)
+
+    def probabilities(self) -> dict[str, np.ndarray]:
+        """Every head's class probabilities, the grip-quality head's (poor, good) included where there is one."""
+        probs = {p.key: np.asarray(p.probabilities, np.float64) for p in self.properties}
+        if self.grip_quality is not None:
+            probs[GRIP_HEAD] = np.array([1.0 - self.grip_quality, self.grip_quality])
+        return probs
 
     def get(self, key: str) -> PropertyPrediction:
         return next(p for p in self.properties if p.key == key)
@@ -90,13 +102,15 @@ def load_model(path: str | Path, schema: Schema | None = None) -> LoadedModel:
 
 def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str, **extra) -> Prediction:
     props = []
+    if GRIP_HEAD in probs:
+        extra["grip_quality"] = float(np.asarray(probs[GRIP_HEAD])[1])
     for key in model.keys:
+        if key == GRIP_HEAD:
+            continue
         p = np.asarray(probs[key], np.float64)
         best = int(p.argmax())
         if key == DEPTH_HEAD:
             name, class_name = "Grip success", GRIP_CLASSES[best]
-        elif key == GRIP_HEAD:
-            name, class_name = "Grip quality", GRIP_QUALITY_CLASSES[best]
         else:
             prop = model.schema.get(key)
             name, class_name = prop.name, prop.classes[best].name
@@ -199,11 +213,12 @@ def predict_video(model: LoadedModel, path: str | Path, background: str | Path |
 
 def combine(predictions: list[Prediction], model: LoadedModel, source: str, method: str = "product") -> Prediction:
     """One prediction from several iterations of a garment; iterations without contact are left out
-    unless none had contact."""
+    unless none had contact. With a grip-quality head each iteration's vote is discounted by it (as `--fuse`)."""
     used = [p for p in predictions if p.contact] or predictions
+    each = [given_good_grip(p.probabilities(), GRIP_HEAD) for p in used]
     probs = {}
-    for key in model.keys:
-        stack = np.array([p.get(key).probabilities for p in used], np.float64)
+    for key in (k for k in model.keys if k != GRIP_HEAD):
+        stack = np.array([p[key] for p in each], np.float64)
         if method == "mean":
             probs[key] = stack.mean(0)
         else:

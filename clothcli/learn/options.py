@@ -6,7 +6,6 @@ PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")
 GRIP_HEAD = "grip_quality"  # tactile networks: P(the touch gave good data), learnt from the reviews
-GRIP_QUALITY_CLASSES = ("poor", "good")
 COMBINE_METHODS = ("product", "mean")
 SPLIT_MODES = ("random", "icra18")
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them
