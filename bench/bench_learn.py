@@ -7,17 +7,21 @@
 3. the cache build, and how many recordings it had to scan for their max-contact frame (new-format
    recordings carry it: 0);
 4. the loader feeding the compact network: training steps/s with the loader against the model alone;
-5. inference per recording (read + contact + forward, compact network, one thread).
+5. inference per recording (read + contact + forward, compact network, one thread); with `--against SRC`
+   also another checkout's inference on the same files (e.g. `git worktree add /tmp/base a8abce7`), in
+   alternating subprocesses, side by side.
 
 Rates are per CPU second of the benchmark's one-threaded process, so that other load on a shared
 machine does not count; the cache build is wall time with 2 workers.
 
-    .venv/bin/python bench/bench_learn.py [--size 640x480] [--items 24] [--frames 15]
+    .venv/bin/python bench/bench_learn.py [--size 640x480] [--items 24] [--frames 15] [--against SRC]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -130,11 +134,44 @@ def model_bound(train_set, heads: dict[str, int], hw, rounds: int = 4) -> tuple[
     return fed, alone
 
 
+INFER_SNIPPET = """
+import sys, time, numpy as np, torch, cv2
+from pathlib import Path
+torch.set_num_threads(1); cv2.setNumThreads(1)
+from clothcli.learn.infer import LoadedModel, predict_iteration
+from clothcli.learn.models import arch_spec, build_model
+from clothcli.schema import load_schema
+schema = load_schema(); heads = {p.key: p.n_classes for p in schema.properties}
+out = []
+for network in ("tactile", "video"):
+    m = LoadedModel(build_model(network, "compact", heads).eval(), network, "compact", arch_spec("compact").input_hw,
+                    list(heads), schema, "bench")
+    times = []
+    for p in sys.argv[1:]:
+        t0 = time.process_time(); predict_iteration(m, p); times.append(time.process_time() - t0)
+    out.append(f"{1000 * float(np.median(times)):.1f}")
+print(" ".join(out))
+"""
+
+
+def infer_side_by_side(files: list[Path], trees: list[Path], rounds: int = 3) -> dict[Path, list[str]]:
+    """Median CPU ms per recording (tactile, video) of each checkout's inference, alternating subprocesses."""
+    out: dict[Path, list[str]] = {t: [] for t in trees}
+    for _ in range(rounds):
+        for tree in trees:
+            env = dict(os.environ, PYTHONPATH=str(tree))
+            line = subprocess.run([sys.executable, "-c", INFER_SNIPPET, *map(str, files)], cwd=tree, env=env,
+                                  capture_output=True, text=True, check=True).stdout.split()
+            out[tree].append("/".join(line))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="320x240", help="GelSight frame size WxH of the synthetic store")
     parser.add_argument("--items", type=int, default=48, help="recordings (about 3/4 are valid)")
     parser.add_argument("--frames", type=int, default=15, help="frames per recording")
+    parser.add_argument("--against", type=Path, help="another clothcli checkout whose inference runs beside this one")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
     torch.set_num_threads(1)
@@ -207,6 +244,12 @@ def main() -> None:
                     times.append(time.process_time() - t0)
                 table.add_row(f"infer compact {network} per recording, {label} (read + contact + forward)",
                               f"{1000 * float(np.median(times)):.1f} ms CPU")
+        if args.against:
+            here = Path(__file__).resolve().parent.parent
+            runs = infer_side_by_side([new / rel for rel in paths[:16]], [here, args.against.resolve()])
+            for tree, label in ((here, "this checkout"), (args.against.resolve(), str(args.against))):
+                table.add_row(f"infer compact tactile/video, format 2, {label} (3 alternating runs)",
+                              ", ".join(runs[tree]) + " ms CPU")
     console.print(table)
 
 

@@ -11,7 +11,8 @@ writable falls back to `~/.cache/clothcli/`). `<key>` hashes the preprocessing (
 size, frame window, contact-verdict version), so another preprocessing gets its own folder. Inside:
 `frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its path, its
 size and modification time (finished recordings are never rewritten, so these change exactly when the
-content does), its rows, frame count and max-contact frame, or why it is unreadable. A recording that
+content does), its rows, frame count and max-contact frame, or why it is unreadable; an index-only cache (training
+straight from the recordings) also holds where each raw-chunk image lies in its file. A recording that
 is new or changed is added on the next build; the rest is reused. Builds append and then replace the
 index atomically under a lock, so an interrupted build keeps what it finished and two builds never mix.
 
@@ -37,7 +38,7 @@ from clothcli.learn.preprocess import depth_input, resize_to
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
 from clothcli.store import durable
-from clothcli.store.recording import open_iteration, stored_contact
+from clothcli.store.recording import image_chunk_offsets, open_iteration, stored_contact
 
 CACHE_LAYOUT = 2  # 2: image rows channel-first (3, h, w), the network's layout: no transpose per epoch
 CACHE_ENV = "CLOTHCLI_CACHE"
@@ -78,6 +79,8 @@ class CacheSpec:
         doc = {"layout": CACHE_LAYOUT, "kind": self.kind, "hw": list(self.input_hw), "arrays": self.arrays,
                "verdict": VERDICT_VERSION if self.kind != "depth" else 0,
                "window": VIDEO_WINDOW_FRAMES if self.kind == "video" else 0}
+        if not self.arrays:
+            doc["chunks"] = 1  # the index holds each raw-chunk recording's image offsets
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
 
     @property
@@ -127,6 +130,8 @@ class Prepared:
     scanned: bool = False  # the contact measure was computed here (the recording had none, or an old one)
     arrays: np.ndarray | None = None  # rows to cache: frames of the window then the background, or depth input
     error: str = ""
+    image_shape: list[int] = field(default_factory=list)  # index only: (H, W, 3) of a raw-chunk recording,
+    chunks: list[int] = field(default_factory=list)  # and its background's then the window's frames' offsets
 
 
 def max_contact_of(h5) -> tuple[int, int, bool, np.ndarray | None]:
@@ -164,7 +169,11 @@ def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
             ds = h5["gelsight/frames"]
             chosen = frames[out.start:last + 1] if frames is not None else [ds[i] for i in range(out.start, last + 1)]
             background = h5["gelsight/background"][()]
-            if spec.arrays:
+            if not spec.arrays:  # reading straight from the recordings: where its images lie in the file
+                offsets = image_chunk_offsets(h5, out.start, last)
+                if offsets is not None:
+                    out.image_shape, out.chunks = list(background.shape), offsets
+            else:
                 rows = np.stack([resize_to(np.asarray(f), spec.input_hw) for f in chosen]
                                 + [resize_to(background, spec.input_hw)])
                 out.arrays = rows.transpose(0, 3, 1, 2)  # channel-first, as the network reads it
@@ -173,12 +182,12 @@ def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
         return Prepared(rel, None, error="no such recording (the catalog lists it; `clothcli data check`)")
     except RecordingError as exc:  # already names the file
         text = str(exc)
-        return Prepared(rel, _safe_stamp(path), error=text.split(": ", 1)[1] if text.startswith(str(path)) else text)
+        return Prepared(rel, stamp_or_none(path), error=text.split(": ", 1)[1] if text.startswith(str(path)) else text)
     except _READ_ERRORS as exc:  # h5py: a chunk that fails its checksum or does not decode
-        return Prepared(rel, _safe_stamp(path), error=f"damaged recording ({exc})")
+        return Prepared(rel, stamp_or_none(path), error=f"damaged recording ({exc})")
 
 
-def _safe_stamp(path: Path) -> list[int] | None:
+def stamp_or_none(path: Path) -> list[int] | None:
     try:
         return stamp(path)
     except OSError:
@@ -214,14 +223,18 @@ class Entry:
     start: int = 0
     scanned: bool = False
     error: str = ""
+    image_shape: list[int] = field(default_factory=list)  # see Prepared
+    chunks: list[int] = field(default_factory=list)
 
     def to_list(self) -> list:
         return [self.stamp, self.row, self.count, self.n_frames, self.max_contact, self.start, int(self.scanned),
-                self.error]
+                self.error, self.image_shape, self.chunks]
 
     @classmethod
     def from_list(cls, v: list) -> Entry:
-        return cls(v[0], int(v[1]), int(v[2]), int(v[3]), int(v[4]), int(v[5]), bool(v[6]), str(v[7]))
+        shape, chunks = (v[8], v[9]) if len(v) > 9 else ([], [])  # (an index written before they were)
+        return cls(v[0], int(v[1]), int(v[2]), int(v[3]), int(v[4]), int(v[5]), bool(v[6]), str(v[7]),
+                   [int(x) for x in shape], [int(x) for x in chunks])
 
 
 @dataclass
@@ -282,7 +295,7 @@ class FrameCache:
         out = []
         for rel in paths:
             entry = self.entries.get(rel)
-            if entry is None or entry.stamp != _safe_stamp(Path(root) / rel):
+            if entry is None or entry.stamp != stamp_or_none(Path(root) / rel):
                 out.append(rel)
         return out
 
@@ -339,7 +352,7 @@ class FrameCache:
 
     def _add(self, item: Prepared, fh) -> None:
         entry = Entry(item.stamp, n_frames=item.n_frames, max_contact=item.max_contact, start=item.start,
-                      scanned=item.scanned, error=item.error)
+                      scanned=item.scanned, error=item.error, image_shape=item.image_shape, chunks=item.chunks)
         if item.arrays is not None and not item.error:
             data = np.ascontiguousarray(item.arrays, self.spec.dtype)
             assert data.shape[1:] == self.spec.row_shape, (data.shape, self.spec.row_shape)

@@ -2,10 +2,11 @@
 
 Two sources give the same inputs (a test holds them equal): the decoded cache (`learn/cache.py`, the
 default: an epoch reads only a memory map, a whole batch at a time) and the recordings themselves
-(`--no-cache`: HDF5 files opened lazily inside whichever process reads them; each DataLoader worker
-keeps a few open files and their resized background). Either way the max-contact frame of a recording
-is the one its stored contact measure names, computed only for recordings that lack it, and unreadable
-recordings are found before the first epoch (`prepare_samples`), never inside a loader worker.
+(`--no-cache`: each DataLoader worker keeps a few open recordings and their resized background; a
+format-2 image is read at the file offset the probe pass found, with no HDF5 open). Either way the
+max-contact frame of a recording is the one its stored contact measure names, computed only for
+recordings that lack it, and unreadable recordings are found before the first epoch (`prepare_samples`),
+never inside a loader worker.
 
 Augmentation (the paper's random intensity offset; for video a jitter of the 9 time stamps) is drawn
 per epoch from (seed, epoch) for every item at once, so it does not depend on the loader's workers.
@@ -24,13 +25,13 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from clothcli.errors import ClothError, RecordingError
-from clothcli.learn.cache import CacheSpec, FrameCache
+from clothcli.learn.cache import CacheSpec, Entry, FrameCache, stamp_or_none
 from clothcli.learn.models import DEPTH_HEAD
 from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, resize_to
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
 from clothcli.store.catalog import LEARNING_KINDS, Catalog
-from clothcli.store.recording import RawChunks, open_iteration
+from clothcli.store.recording import ImageChunks, RawChunks, open_iteration
 
 MISSING = -1  # target of a property the garment has no label for: masked out of the loss
 _OPEN_FILES_PER_WORKER = 128  # a file stays open across epochs (one descriptor each, no chunk cache used)
@@ -229,16 +230,17 @@ class TactileDataset(_Tactile):
     def __init__(self, root: Path, samples: list[Sample], cache: FrameCache, mode: str,
                  input_hw: tuple[int, int], train: bool = False, seed: int = 0):
         super().__init__(samples, cache, mode, input_hw, train, seed)
-        self.files = _FileCache(root, input_hw)
+        self.files = _FileCache(root, input_hw, {s.path: cache.entries[s.path] for s in samples})
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
         sample = self.samples[i]
         try:
             raw, background = self.files.get(sample.path)
-            frames = [raw.frame(int(k)) for k in self.frame_indices(i)]
+            scratch = self.files.scratch(raw)
+            resized = np.stack([resize_to(raw.frame(int(k), scratch), self.input_hw)  # each before the next read
+                                for k in self.frame_indices(i)]).transpose(0, 3, 1, 2)
         except (KeyError, OSError, ValueError) as exc:
             raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
-        resized = np.stack([resize_to(f, self.input_hw) for f in frames]).transpose(0, 3, 1, 2)
         x = self.compose(resized[None], background.transpose(2, 0, 1)[None], np.array([i]))[0]
         return torch.from_numpy(np.ascontiguousarray(x)), self.targets[i]
 
@@ -288,7 +290,7 @@ class DepthDataset(_Augmented):
             return np.array(self.rows[self.row_of[i]])
         sample = self.samples[i]
         try:
-            patch = self.files.get(sample.path)[0].h5["depth/patch_m"][()]
+            patch = self.files.get(sample.path)[0]["depth/patch_m"][()]
         except (KeyError, OSError) as exc:
             raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
         return depth_input(patch, self.side_px)
@@ -301,34 +303,56 @@ class DepthDataset(_Augmented):
 
 
 class _FileCache:
-    """A few open HDF5 files per process (as `RawChunks`: the probe pass before the first epoch has read
-    and checked every chunk this reads), each with its background resized to the input (read once);
-    reset when a forked worker inherits the parent's object."""
+    """A few open recordings per process, each with its background resized to the input (read once); reset
+    when a forked worker inherits the parent's object. With `input_hw` (the tactile networks) a recording
+    that is the file the probe pass before the first epoch read and checked (its size and modification time
+    as in its index entry) is read without the checksum check: at the image offsets the entry holds
+    (`ImageChunks`, no HDF5 open), else as `RawChunks`; a file changed since is read checked. Without
+    `input_hw` (depth): the h5py file."""
 
-    def __init__(self, root: Path, input_hw: tuple[int, int] | None):
-        self.root, self.input_hw = Path(root), input_hw
+    def __init__(self, root: Path, input_hw: tuple[int, int] | None, entries: dict[str, Entry] | None = None):
+        self.root, self.input_hw, self.entries = Path(root), input_hw, entries or {}
         self._pid = -1
         self._files: OrderedDict[str, tuple] = OrderedDict()
+        self._scratch = np.zeros(0, np.uint8)
+
+    def scratch(self, raw: RawChunks | ImageChunks) -> np.ndarray:
+        """One buffer per process that every raw chunk read goes through (see RawChunks.frame)."""
+        if len(self._scratch) < raw.scratch_bytes:
+            self._scratch = np.empty(raw.scratch_bytes, np.uint8)
+        return self._scratch
 
     def get(self, rel_path: str) -> tuple:
-        """(RawChunks of the open file, resized background or None)."""
+        """(RawChunks of the open file and its resized background, or the h5py file and None)."""
         if self._pid != os.getpid():
             self._files = OrderedDict()
             self._pid = os.getpid()
         entry = self._files.pop(rel_path, None)
         if entry is None:
-            raw = RawChunks(open_iteration(self.root / rel_path))
-            background = None
-            if self.input_hw is not None:
-                background = resize_to(raw.background(), self.input_hw)
-            entry = (raw, background)
+            entry = self._open(self.root / rel_path, self.entries.get(rel_path))
             while len(self._files) >= _OPEN_FILES_PER_WORKER:
-                self._files.popitem(last=False)[1][0].h5.close()
+                self._files.popitem(last=False)[1][0].close()
         self._files[rel_path] = entry
         return entry
 
+    def _open(self, path: Path, probed: Entry | None) -> tuple:
+        if self.input_hw is None:
+            return open_iteration(path), None
+        if probed is None or probed.stamp is None or stamp_or_none(path) != probed.stamp:
+            raw = RawChunks.verified(open_iteration(path))
+        elif probed.chunks:
+            raw = ImageChunks(path, probed.image_shape, probed.chunks, probed.start)
+        else:
+            raw = RawChunks.open(path)
+        try:
+            return raw, resize_to(raw.background(self.scratch(raw)), self.input_hw)
+        except BaseException:
+            raw.close()
+            raise
+
     def __getstate__(self) -> dict:
-        return {"root": self.root, "input_hw": self.input_hw, "_pid": -1, "_files": OrderedDict()}
+        return {"root": self.root, "input_hw": self.input_hw, "entries": self.entries, "_pid": -1,
+                "_files": OrderedDict(), "_scratch": np.zeros(0, np.uint8)}
 
 
 def make_dataset(network: str, root: Path, samples: list[Sample], cache: FrameCache, input_hw: tuple[int, int],

@@ -23,11 +23,11 @@ from clothcli.learn.calibration import temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.models import DEPTH_HEAD
 from clothcli.learn.options import GRIP_CLASSES
-from clothcli.learn.preprocess import depth_input, tactile_input, tactile_sequence
+from clothcli.learn.preprocess import depth_input, resize_to, tactile_input
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
-from clothcli.store.recording import iteration_filename, open_iteration, stored_contact
+from clothcli.store.recording import RawChunks, iteration_filename, open_iteration, stored_contact
 from clothcli.store.video import decode_video_rgb, read_image_rgb
 
 CONFIDENCE_PROPERTY = "washing_method"
@@ -120,18 +120,26 @@ def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarra
         raise RecordingError(f"{source}: background is {np.asarray(background).shape[:2]}, frames are "
                              f"{frames.shape[1:3]}; they must come from the same sensor")
     verdict = judge_contact(frames, background)
-    index = max(verdict.max_contact_index, 0)
-    chosen = sequence_indices(index, len(frames)) if model.network == "video" else np.array([index])
-    return _predict_chosen(model, frames[chosen], background, source, verdict.contact, index, len(frames))
+    return _predict_chosen(model, frames.__getitem__, background, source, verdict.contact,
+                           max(verdict.max_contact_index, 0), len(frames))
 
 
-def _predict_chosen(model: LoadedModel, chosen: np.ndarray, background: np.ndarray, source: str, contact: bool,
-                    index: int, n_frames: int) -> Prediction:
+def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, background: np.ndarray) -> np.ndarray:
+    """The batch of one the network reads: the max-contact frame, or the video network's 9 frames ending
+    there. `frame_at(i)` gives frame i (it may reuse one buffer: each frame is resized before the next is
+    read); only these frames are read, and one the sequence repeats (an early peak repeats frame 0) once.
+    The same values as `tactile_sequence` / `tactile_input` of the chosen frames."""
+    background = resize_to(background, model.input_hw)
+    if model.network != "video":
+        return tactile_input(frame_at(index), background, model.input_hw)[None]
+    unique, where = np.unique(sequence_indices(index, n_frames), return_inverse=True)
+    return np.stack([tactile_input(frame_at(int(i)), background, model.input_hw) for i in unique])[where][None]
+
+
+def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source: str, contact: bool, index: int,
+                    n_frames: int) -> Prediction:
     """The network on the frames it reads (the max-contact frame, or the 9 of the video network)."""
-    if model.network == "video":
-        x = tactile_sequence(chosen, background, model.input_hw)[None]
-    else:
-        x = tactile_input(chosen[0], background, model.input_hw)[None]
+    x = _network_input(model, frame_at, index, n_frames, background)
     probs = {k: v[0] for k, v in _forward(model, x).items()}
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
@@ -142,10 +150,8 @@ def predict_record(model: LoadedModel, rec, source: str) -> Prediction:
     stale = rec.verdict_version != VERDICT_VERSION or rec.max_contact_index < 0 or rec.n_frames == 0
     if stale or model.network == "depth":  # (a depth model: predict_frames says so in one line)
         return predict_frames(model, rec.frames_rgb, rec.background_rgb, source)
-    index = rec.max_contact_index
-    chosen = sequence_indices(index, rec.n_frames) if model.network == "video" else np.array([index])
-    return _predict_chosen(model, rec.frames_rgb[chosen], rec.background_rgb, source, bool(rec.contact), index,
-                           rec.n_frames)
+    return _predict_chosen(model, rec.frames_rgb.__getitem__, rec.background_rgb, source, bool(rec.contact),
+                           rec.max_contact_index, rec.n_frames)
 
 
 def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -170,12 +176,12 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         # the recording carries the current verdict's per-frame measure: read only the frames the network uses
         if stored.n_frames <= 0:
             raise RecordingError(f"{path}: no GelSight frames to predict from")
-        index = stored.max_contact_index
-        chosen = sequence_indices(index, stored.n_frames) if model.network == "video" else np.array([index])
-        frames = h5["gelsight/frames"]
-        picked = np.stack([frames[int(i)] for i in chosen])
-        return _predict_chosen(model, picked, h5["gelsight/background"][()], str(path),
-                               bool(h5["verdict"].attrs["contact"]), index, stored.n_frames)
+        # raw chunk reads into one buffer, each checked against its Fletcher-32 sum (RawChunks.verified)
+        raw = RawChunks.verified(h5)
+        scratch = np.empty(raw.scratch_bytes, np.uint8)
+        background = resize_to(raw.background(scratch), model.input_hw)
+        return _predict_chosen(model, lambda i: raw.frame(i, scratch), background, str(path),
+                               bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.n_frames)
     except (KeyError, OSError) as exc:
         raise RecordingError(f"{path}: damaged recording ({exc})") from None
     finally:

@@ -53,13 +53,30 @@ def arch_spec(name: str) -> ArchSpec:
     return ARCHS[name]
 
 
+class MaxPool2x2(nn.MaxPool2d):
+    """torchvision's 2x2 max-pool (stride 2, floor mode). Without gradients on CPU it takes the maximum of
+    the four strided quarters: exactly the same values (max is exact, NaN propagates), 3-8x faster than
+    torch's NCHW CPU kernel, which was most of the compact network's inference time. With gradients
+    (training) it is torch's own pool, so training and its tie-breaking are untouched."""
+
+    def __init__(self) -> None:
+        super().__init__(kernel_size=2, stride=2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+        if torch.is_grad_enabled() or x.device.type != "cpu" or x.dim() != 4 or not h or not w:
+            return super().forward(x)
+        return torch.maximum(torch.maximum(x[..., 0:h:2, 0:w:2], x[..., 0:h:2, 1:w:2]),
+                             torch.maximum(x[..., 1:h:2, 0:w:2], x[..., 1:h:2, 1:w:2]))
+
+
 def _features(spec: ArchSpec) -> nn.Sequential:
     """torchvision's `make_layers`: the same module indices, hence the same state-dict keys."""
     layers: list[nn.Module] = []
     in_ch = 3
     for item in spec.conv_channels:
         if item == "M":
-            layers.append(nn.MaxPool2d(kernel_size=2, stride=2))
+            layers.append(MaxPool2x2())
             continue
         layers.append(nn.Conv2d(in_ch, int(item), kernel_size=3, padding=1))
         if spec.batch_norm:

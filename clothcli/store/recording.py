@@ -12,6 +12,7 @@ frames, a background in many small chunks, no per-frame contact measure) are sti
 
 from __future__ import annotations
 
+import os
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -345,34 +346,171 @@ def stored_contact(h5: h5py.File) -> StoredContact:
 
 class RawChunks:
     """Reads the one-chunk frames and the background of a checksummed (format-2 default) recording straight
-    from their chunks, skipping the Fletcher-32 check: 5-8x faster than a checked read. For readers that
-    have already read each chunk once through HDF5 (which checked it), e.g. training without the cache
-    after its probe pass; other layouts are read through HDF5 as usual."""
+    from their chunks: 5-8x faster than HDF5's checked read. Without the Fletcher-32 check for readers that
+    have already read each chunk once checked, e.g. training without the cache after its probe pass;
+    `verified` checks each chunk's sum itself. Other layouts are read through HDF5 as usual.
 
-    def __init__(self, h5: h5py.File):
-        self.h5 = h5
-        self.frames, self.background_ds = h5["gelsight/frames"], h5["gelsight/background"]
-        self.raw = all(_checksum_only(ds) for ds in (self.frames, self.background_ds))
-        self._frame_shape = self.frames.shape[1:]
+    `open` goes through h5py's low-level API: no format-attribute reads, no high-level group lookups
+    (0.25 against 0.7 ms a file, most of a small frame's first-epoch cost); the probe pass checked the
+    attributes of this same file."""
+
+    def __init__(self, frames: h5py.h5d.DatasetID, background: h5py.h5d.DatasetID, close=None,
+                 checked: bool = False):
+        self._close, self.checked = close, checked
+        self.frames, self.background_ds = frames, background
+        self.raw = all(_checksum_only(ds) for ds in (frames, background))
+        self._frame_shape = frames.shape[1:]
         self._frame_bytes = int(np.prod(self._frame_shape))
 
-    def frame(self, i: int) -> np.ndarray:
-        if not self.raw:
-            return self.frames[i]
-        _, blob = self.frames.id.read_direct_chunk((int(i), 0, 0, 0))
-        return np.frombuffer(blob, np.uint8, count=self._frame_bytes).reshape(self._frame_shape)
+    @classmethod
+    def open(cls, path: str | Path) -> RawChunks:
+        """Open `path` read-only for its frames and background (KeyError / OSError when it has none)."""
+        file_id = h5py.h5f.open(str(path).encode(), h5py.h5f.ACC_RDONLY, _strong_close_fapl())
+        try:
+            return cls(h5py.h5d.open(file_id, b"gelsight/frames"), h5py.h5d.open(file_id, b"gelsight/background"),
+                       file_id.close)
+        except BaseException:
+            file_id.close()
+            raise
 
-    def background(self) -> np.ndarray:
+    @classmethod
+    def verified(cls, h5: h5py.File) -> RawChunks:
+        """Every chunk's checksum checked, as HDF5 checks it (e.g. inference, or a file changed since it was
+        probed), here after a raw read: 3x faster than HDF5's own checked read of a large frame, whose
+        fresh buffer per read costs a page fault per 4 kB."""
+        return cls(h5["gelsight/frames"].id, h5["gelsight/background"].id, h5.close, checked=True)
+
+    def frame(self, i: int, scratch: np.ndarray | None = None) -> np.ndarray:
+        """Frame `i`; with `scratch` (a uint8 buffer of `scratch_bytes`) a view into it, valid until its next
+        use: a reader that resizes each frame at once allocates nothing (a fresh 0.2-1 MB buffer a frame
+        costs page faults)."""
         if not self.raw:
-            return self.background_ds[()]
-        _, blob = self.background_ds.id.read_direct_chunk((0,) * self.background_ds.ndim)
+            return h5py.Dataset(self.frames)[int(i)]
+        return self._chunk(self.frames, (int(i), 0, 0, 0), self._frame_shape, scratch)
+
+    def background(self, scratch: np.ndarray | None = None) -> np.ndarray:
+        if not self.raw:
+            return h5py.Dataset(self.background_ds)[()]
         shape = self.background_ds.shape
-        return np.frombuffer(blob, np.uint8, count=int(np.prod(shape))).reshape(shape)
+        return self._chunk(self.background_ds, (0,) * len(shape), shape, scratch)
+
+    @property
+    def scratch_bytes(self) -> int:
+        """A buffer that holds any of this file's chunks: the image and its Fletcher-32 checksum."""
+        return max(self._frame_bytes, int(np.prod(self.background_ds.shape))) + _FLETCHER32_BYTES
+
+    def _chunk(self, ds: h5py.h5d.DatasetID, offset: tuple, shape: tuple, scratch: np.ndarray | None) -> np.ndarray:
+        count = int(np.prod(shape))
+        if scratch is not None and len(scratch) >= count + _FLETCHER32_BYTES:
+            filter_mask, blob = ds.read_direct_chunk(offset, out=scratch)
+        else:
+            filter_mask, blob = ds.read_direct_chunk(offset)
+        chunk = np.frombuffer(blob, np.uint8, count=count + _FLETCHER32_BYTES * (not filter_mask))
+        if self.checked and not filter_mask and not fletcher32_matches(chunk):
+            what = "the background" if ds is self.background_ds else f"frame {offset[0]}"
+            raise OSError(f"Fletcher-32 checksum mismatch in {what} (damaged data)")
+        return chunk[:count].reshape(shape)
+
+    def close(self) -> None:
+        if self._close is not None:
+            self._close()  # a strong close: the dataset ids with it
 
 
-def _checksum_only(ds: h5py.Dataset) -> bool:
+class ImageChunks:
+    """A recording's frames and background read as plain bytes at the file offsets `image_chunk_offsets`
+    gave (os.pread: no HDF5 open at all). Why: HDF5 allocates ~0.5 MB of metadata cache per open file, so
+    an open kept for later epochs costs ~0.4 ms, as much as a small frame's whole preprocessing. Valid only
+    for the file that was measured (the caller compares its size and modification time) and, as RawChunks,
+    without the Fletcher-32 check the measuring pass did."""
+
+    def __init__(self, path: str | Path, image_shape: tuple[int, ...], offsets: list[int], first_frame: int):
+        self.image_shape, self.offsets, self.first_frame = tuple(image_shape), list(offsets), int(first_frame)
+        self.scratch_bytes = int(np.prod(self.image_shape))
+        self._fd = os.open(path, os.O_RDONLY)
+
+    def frame(self, i: int, scratch: np.ndarray | None = None) -> np.ndarray:
+        k = int(i) - self.first_frame + 1
+        if not 1 <= k < len(self.offsets):
+            raise KeyError(f"frame {i} is outside the frames measured ({self.first_frame}.."
+                           f"{self.first_frame + len(self.offsets) - 2})")
+        return self._read(self.offsets[k], scratch)
+
+    def background(self, scratch: np.ndarray | None = None) -> np.ndarray:
+        return self._read(self.offsets[0], scratch)
+
+    def _read(self, offset: int, scratch: np.ndarray | None) -> np.ndarray:
+        n = self.scratch_bytes
+        if scratch is not None and len(scratch) >= n:
+            got = os.preadv(self._fd, [memoryview(scratch)[:n]], offset)
+            data = scratch
+        else:
+            data = os.pread(self._fd, n, offset)
+            got = len(data)
+        if got != n:
+            raise OSError(f"truncated: {got} of {n} bytes of an image at byte {offset}")
+        return np.frombuffer(data, np.uint8, count=n).reshape(self.image_shape)
+
+    def close(self) -> None:
+        os.close(self._fd)
+
+
+def image_chunk_offsets(h5: h5py.File, first: int, last: int) -> list[int] | None:
+    """File offsets of the background's chunk, then of frames first..last, where every image is one chunk
+    stored raw (Fletcher-32 its only filter, as format 2 writes by default); None for any other layout."""
+    frames, background = h5["gelsight/frames"].id, h5["gelsight/background"].id
+    if not (_checksum_only(frames) and _checksum_only(background)) or background.shape != frames.shape[1:]:
+        return None
+    infos = [background.get_chunk_info(0)] + [frames.get_chunk_info_by_coord((i, 0, 0, 0))
+                                              for i in range(first, last + 1)]
+    if any(info.byte_offset is None or info.filter_mask for info in infos):
+        return None
+    return [int(info.byte_offset) for info in infos]
+
+
+_FLETCHER32_BYTES = 4  # the checksum a Fletcher-32 chunk stores after its data
+_FLETCHER_BLOCK = 1024  # 16-bit words per row of the block sums below (a row's sum fits 32 bits)
+
+
+def fletcher32_matches(chunk: np.ndarray) -> bool:
+    """HDF5's Fletcher-32 check of one raw chunk: its data, then the checksum (little-endian), as the
+    filter stores it. HDF5 sums big-endian 16-bit words (an odd last byte padded) with end-around carries,
+    i.e. sum1 = Σ w_i and sum2 = Σ (n - i) w_i modulo 65535, which are compared here (HDF5 also accepts
+    the byte-swapped checksum of its 1.6 releases). Computed from row and column sums of the words in
+    blocks: exact integers, ~0.25 ms for a 640x480 frame."""
+    data, stored = chunk[:-_FLETCHER32_BYTES], int.from_bytes(chunk[-_FLETCHER32_BYTES:].tobytes(), "little")
+    if len(data) % 2:
+        data = np.concatenate([data, np.zeros(1, np.uint8)])
+    words = data.view(np.uint16)  # native little-endian: a big-endian word is 256x it (mod 65535, as 65536 = 1)
+    n = len(words)
+    rows_n = min(n // _FLETCHER_BLOCK, 65536)  # a column's sum of up to 65536 words fits 32 bits too
+    block = words[: rows_n * _FLETCHER_BLOCK].reshape(rows_n, _FLETCHER_BLOCK)
+    rows, cols = block.sum(1, dtype=np.uint32).astype(np.int64), block.sum(0, dtype=np.uint32).astype(np.int64)
+    tail = words[rows_n * _FLETCHER_BLOCK:].astype(np.int64)
+    first = rows_n * _FLETCHER_BLOCK
+    sum1 = int(rows.sum()) + int(tail.sum())
+    sum2 = (int(rows @ (n - _FLETCHER_BLOCK * np.arange(rows_n, dtype=np.int64)))
+            - int(cols @ np.arange(_FLETCHER_BLOCK, dtype=np.int64))
+            + int(tail @ (n - first - np.arange(len(tail), dtype=np.int64))))
+    sum1, sum2 = sum1 * 256 % 65535, sum2 * 256 % 65535
+    swapped = ((stored & 0xFF00FF00) >> 8) | ((stored & 0x00FF00FF) << 8)  # bytes swapped within each half
+    return any((v & 0xFFFF) % 65535 == sum1 and (v >> 16) % 65535 == sum2 for v in (stored, swapped))
+
+
+_FAPL: list = []
+
+
+def _strong_close_fapl():
+    """A file-access list whose close also closes the file's open objects (as h5py.File.close does)."""
+    if not _FAPL:
+        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+        fapl.set_fclose_degree(h5py.h5f.CLOSE_STRONG)
+        _FAPL.append(fapl)
+    return _FAPL[0]
+
+
+def _checksum_only(ds: h5py.h5d.DatasetID) -> bool:
     """One uint8 chunk per image, and Fletcher-32 its only filter (read from the creation property list)."""
-    plist = ds.id.get_create_plist()
+    plist = ds.get_create_plist()
     if plist.get_layout() != h5py.h5d.CHUNKED or ds.dtype != np.uint8:
         return False
     if tuple(plist.get_chunk())[-3:] != tuple(ds.shape[-3:]):
