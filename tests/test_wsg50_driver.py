@@ -17,6 +17,10 @@ from clothcli.rig.wsg50_protocol import Command, Status
 from clothcli.testing.peers.finger import KinematicFinger
 from clothcli.testing.peers.wsg50_peer import Wsg50Peer
 
+# 2 s per reply: a loaded 2-core machine can stall the peer's thread for half a second (seen in CI); the
+# tests that are about a reply's deadline set their own
+REPLY_S = 2.0
+
 HOST = "127.0.0.2"
 
 
@@ -34,7 +38,7 @@ def peer():
 
 @pytest.fixture
 def gripper(peer):
-    g = Wsg50Gripper(HOST, peer.port, reply_timeout_s=0.5, motion_timeout_s=5.0)
+    g = Wsg50Gripper(HOST, peer.port, reply_timeout_s=REPLY_S, motion_timeout_s=5.0)
     g.connect()
     yield g
     g.disconnect()
@@ -84,7 +88,7 @@ def test_final_reply_in_the_same_segment_as_pending_is_not_mixed_up():
     """Object wider than the fingers' opening: the grasp ends at once, PENDING and SUCCESS arrive together."""
     p = make_peer(finger=KinematicFinger(width_mm=110.0, object_width_mm=200.0))
     try:
-        with Wsg50Gripper(HOST, p.port, reply_timeout_s=0.5) as g:
+        with Wsg50Gripper(HOST, p.port, reply_timeout_s=REPLY_S) as g:
             g.start_grasp(50.0, 10.0)
             reading = g.read()
             assert not reading.moving and reading.blocked
@@ -174,7 +178,7 @@ def test_error_status_of_a_command_becomes_a_device_error(status):
 def test_a_motions_final_error_status_surfaces_in_read():
     p = make_peer(final_status_override={Command.GRASP: Status.E_CMD_ABORTED})
     try:
-        with Wsg50Gripper(HOST, p.port, reply_timeout_s=0.5) as g:
+        with Wsg50Gripper(HOST, p.port, reply_timeout_s=REPLY_S) as g:
             g.start_grasp(400.0, 20.0)
             with pytest.raises(DeviceError, match="grasp failed: E_CMD_ABORTED"):
                 close_until_stopped(g)
@@ -250,7 +254,7 @@ def test_dropped_connection_then_reconnect_acknowledges_the_fast_stop(gripper, p
 def test_dropped_connection_after_n_frames():
     p = make_peer(drop_after_frames=4)
     try:
-        with Wsg50Gripper(HOST, p.port, reply_timeout_s=0.5) as g:
+        with Wsg50Gripper(HOST, p.port, reply_timeout_s=REPLY_S) as g:
             with pytest.raises(DeviceError, match="closed the connection"):
                 g.read()
     finally:
