@@ -51,7 +51,7 @@ def measure(root: Path, model_path: Path, which: str) -> dict:
                 continue
             path = catalog.iteration_path(row)
             pred = predict_iteration(model, path)
-            probs = {p.key: np.asarray(p.probabilities) for p in pred.properties}
+            probs = pred.probabilities()
             rows.append((row.garment_id, confidence(probs), _quality(path),
                          float(probs[GRIP_HEAD][1]) if GRIP_HEAD in probs else None,
                          float(np.max(probs[CONFIDENCE_PROPERTY]))))

@@ -66,10 +66,11 @@ def test_sim_help_promises_only_commands_that_exist(capsys):
     import typer
 
     sim = typer.main.get_command(app).commands["sim"]
-    assert sorted(sim.commands) == ["dataset"]
+    assert sorted(sim.commands) == ["dataset", "review"]
     summary = sim.help or ""
     assert "renders" not in summary and "garments," not in summary and "sim dataset" in summary
-    assert "dataset" in text
+    assert "sim review" in summary
+    assert "dataset" in text and "review" in text
 
 
 def test_infer_uses_the_datasets_one_tactile_model_by_default(tmp_path, capsys):

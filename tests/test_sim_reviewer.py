@@ -7,6 +7,7 @@ and author, never override anyone's review, and err at the stated rates.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -50,15 +51,21 @@ def store(tmp_path_factory) -> Path:
     return data
 
 
+def _copy(store: Path, tmp_path: Path) -> Path:
+    """The fixture's recordings (linked) with a catalog of its own, for a test that records reviews."""
+    data = tmp_path / "copy"
+    data.mkdir()
+    (data / "recordings").symlink_to(store / "recordings")
+    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    return data
+
+
 def _truth(data: Path, row) -> str:
     return read_iteration(data / row.path, frames=False).attrs.get("sim_grip_quality", "")
 
 
 def test_sim_review_marks_poor_grips_invalid_under_its_own_name_and_training_follows(store, tmp_path):
-    data = tmp_path / "copy"
-    data.mkdir()
-    (data / "recordings").symlink_to(store / "recordings")
-    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    data = _copy(store, tmp_path)
     with Catalog.open(data) as catalog:
         rows = catalog.iterations()
         person = next(r for r in rows if r.contact)
@@ -90,10 +97,7 @@ def test_sim_review_marks_poor_grips_invalid_under_its_own_name_and_training_fol
 
 
 def test_sim_review_keeps_a_review_made_after_the_rows_were_read(store, tmp_path):
-    data = tmp_path / "copy"
-    data.mkdir()
-    (data / "recordings").symlink_to(store / "recordings")
-    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    data = _copy(store, tmp_path)
     with Catalog.open(data) as catalog:
         rows = catalog.iterations()  # read before a person's review lands
         first, second = rows[0], rows[1]
@@ -149,10 +153,7 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     from clothcli.learn.splits import Split
     from clothcli.learn.train import TrainConfig, train
 
-    data = tmp_path / "copy"
-    data.mkdir()
-    (data / "recordings").symlink_to(store / "recordings")
-    (data / "catalog.sqlite").write_bytes((store / "catalog.sqlite").read_bytes())
+    data = _copy(store, tmp_path)
     assert run(["--data", str(data), "sim", "review", "--miss-rate", "0", "--false-alarm-rate", "0"]) == 0
     schema = load_schema()
     with Catalog.open(data) as catalog:
@@ -176,3 +177,9 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     prediction = predict_iteration(model, data / sorted(poor)[0])
     assert 0.0 <= prediction.grip_quality <= 1.0 and GRIP_HEAD in prediction.probabilities()
     assert [p.key for p in prediction.properties] == schema.keys()
+    spec = importlib.util.spec_from_file_location("grip_confidence", ROOT / "bench" / "grip_confidence.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    measured = bench.measure(data, tmp_path / "m" / "model.pt", "all")
+    assert measured["contact_iterations"] == len(poor | good) and measured["poor"] == len(poor)
+    assert 0.0 <= measured["auroc"] <= 1.0 and measured["auroc_p_good"] is not None
