@@ -21,8 +21,8 @@ from clothcli.cli.collect import InterruptedSession
 from clothcli.cli.common import Command, Group, check_seed, console, data_root, open_catalog
 from clothcli.errors import ClothError, DeviceError
 
-sim_app = typer.Typer(cls=Group, help="The simulated rig: collect whole simulated datasets (`sim dataset`).",
-                      no_args_is_help=True)
+sim_app = typer.Typer(cls=Group, no_args_is_help=True,
+                      help="The simulated rig: whole simulated datasets (`sim dataset`), their review (`sim review`).")
 
 MIN_TACTILE_SIZE = (32, 24)  # below this the renderer's marker dots and the contact check have nothing to work on
 
@@ -191,6 +191,43 @@ def _run(job_list: list, n_workers: int) -> None:
     if failed:
         raise DeviceError(f"{len(failed)} garment session(s) aborted on device faults (e.g. garment "
                           f"{failed[0].garment_id}: {failed[0].message}); run the command again to retry them")
+
+
+@sim_app.command("review", cls=Command)
+def review_command(
+    ctx: typer.Context,
+    seed: int = typer.Option(0, "--seed", help="Seeds the reviewer's errors (one draw per recording)."),
+    miss_rate: float = typer.Option(None, "--miss-rate", help="Share of poor grips passed as valid "
+                                    "(default: clothcli.sim.reviewer.MISS_RATE, 0.10)."),
+    false_alarm_rate: float = typer.Option(None, "--false-alarm-rate", help="Share of good grips marked invalid "
+                                           "(default: clothcli.sim.reviewer.FALSE_ALARM_RATE, 0.04)."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print what it would decide; record nothing."),
+) -> None:
+    """The paper's reviewer, simulated: mark the poor grips of collected sessions invalid.
+
+    Reviews every unreviewed iteration of the store's collect sessions as a person looking at the frames
+    would (poor contact: invalid; no contact: invalid; good contact: valid), with a person's miss and
+    false-alarm rates. Verdicts are recorded with source 'sim', author 'sim-reviewer'; a person's review is
+    never overridden. Train after it: tactile networks then learn from good grips only, the depth network
+    learns poor grips as failures (Sec. IV-C).
+    """
+    from clothcli.sim import reviewer
+
+    check_seed(seed)
+    miss = reviewer.MISS_RATE if miss_rate is None else miss_rate
+    false_alarm = reviewer.FALSE_ALARM_RATE if false_alarm_rate is None else false_alarm_rate
+    with open_catalog(ctx, create=False) as catalog:
+        rows = catalog.iterations(kinds=("collect",))
+        if not rows:
+            raise ClothError(f"no collected iterations in {data_root(ctx)}; run `clothcli sim dataset` first")
+        act = reviewer.plan_reviews if dry_run else reviewer.review_store
+        tally = act(catalog, rows, seed, miss, false_alarm)
+    title = ("simulated review (dry run: nothing recorded)" if dry_run else
+             f"simulated review: {len(tally.verdicts)} verdicts recorded (source sim, author {reviewer.AUTHOR})")
+    table = Table("grip (simulator's truth) → verdict", "iterations", title=title)
+    for key in sorted(tally.counts):
+        table.add_row(key, str(tally.counts[key]))
+    console.print(table)
 
 
 def register(app: typer.Typer) -> None:

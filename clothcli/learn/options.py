@@ -1,10 +1,11 @@
 """Names the CLI offers before anything heavy is imported (torch loads only when a command runs)."""
 
 NETWORKS = ("tactile", "video", "depth")
-ARCH_NAMES = ("compact", "vgg16", "vgg19")
+ARCH_NAMES = ("compact", "compact2", "vgg16", "vgg19")
 PAPER_ARCH = {"tactile": "vgg19", "video": "vgg16", "depth": "vgg16"}
 DEFAULT_ARCH = "compact"
 GRIP_CLASSES = ("fail", "success")
+GRIP_HEAD = "grip_quality"  # tactile networks: P(the touch gave good data), learnt from the reviews
 COMBINE_METHODS = ("product", "mean")
 SPLIT_MODES = ("random", "icra18")
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them

@@ -50,7 +50,7 @@ from clothcli.learn.datasets import (
     prepare_samples,
 )
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
-from clothcli.learn.models import NETWORKS, arch_spec, build_model, load_pretrained_file
+from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.options import learning_kinds
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
@@ -84,6 +84,9 @@ class TrainConfig:
     strict: bool = False  # refuse to train when a recording is unreadable (default: skip it, with a warning)
     amp: bool | None = None  # bf16 autocast; None: on for CUDA, off for CPU
     include: list[str] = field(default_factory=list)  # session kinds beyond collect/import (`--include explore`)
+    # tactile networks: a grip-quality head learnt from the reviews (valid against poor grips), which makes the
+    # trial's confidence (explore/decision.py) mean "good data and the right class"; False: the paper's heads
+    grip_head: bool = True
 
     def check(self) -> None:
         learning_kinds(self.include)
@@ -277,10 +280,12 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
            started: float) -> TrainResult:
     _seed_everything(config.seed + env.rank)
     with Catalog.open(root, create=False, readonly=None) as catalog:
-        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include)))
+        grip = config.network != "depth" and config.grip_head
+        samples = labelled(collect_samples(catalog, schema, config.network, learning_kinds(config.include), grip))
         split = Split.from_dict(previous["split"]) if previous else split_for(catalog, schema, config)
         dataset_id = catalog.catalog_id
-    if not samples:
+    n_props = len(schema.properties)
+    if not samples or (grip and not any(t != MISSING for s in samples for t in s.targets[:n_props])):
         what = "iterations" if config.network == "depth" else "effectively valid iterations of labelled garments"
         raise ClothError(f"no {what} in {root}; collect and label data first")
     spec = arch_spec(config.arch)
@@ -290,7 +295,7 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
         raise ClothError("the split leaves no training iterations; collect more data or check --split-file")
     if config.pretrained and not previous:
         check_pretrained_split(config.pretrained, split)
-    heads = head_sizes(config.network, schema)
+    heads = head_sizes(config.network, schema, grip)
     keys, sizes = list(heads), list(heads.values())
     cache = prepared.cache
     train_set = make_dataset(config.network, root, parts["train"], cache, spec.input_hw, True, config.seed)
@@ -412,7 +417,7 @@ def _validate(model, val_set, config: TrainConfig, device, keys, sizes, workers:
     scores = score_all(probs, targets, keys, sizes)
     losses = [s.loss for s in scores if s.loss is not None]
     row: dict[str, Any] = {"val_loss": round(float(np.sum(losses)), 5) if losses else "",
-                           "val_acc": round(mean_accuracy(scores) or 0.0, 5)}
+                           "val_acc": round(mean_accuracy([s for s in scores if s.key != GRIP_HEAD]) or 0.0, 5)}
     for s in scores:
         row[f"val_acc_{s.key}"] = "" if s.accuracy is None else round(s.accuracy, 5)
     return row, temperatures
