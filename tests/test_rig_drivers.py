@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import enum
 import inspect
 import re
 import subprocess
 import sys
+import types
 import typing
 from pathlib import Path
 
@@ -38,12 +40,12 @@ def expected_type(hint, meta) -> str:
     """The type column, worked out here from the dataclass field on its own."""
     if meta.get("type_text"):
         return meta["type_text"]
-    optional = typing.get_origin(hint) in (typing.Union, __import__("types").UnionType) and type(None) in \
+    optional = typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in \
         typing.get_args(hint)
     base = next(a for a in typing.get_args(hint) if a is not type(None)) if optional else hint
     if meta.get("matrix"):
         text = "3x3 matrix" if meta["matrix"] == "intrinsics" else "4x4 matrix"
-    elif isinstance(base, type) and issubclass(base, __import__("enum").Enum):
+    elif isinstance(base, type) and issubclass(base, enum.Enum):
         text = " | ".join(m.name.lower() for m in base)
     elif typing.get_origin(base) is tuple:
         text = f"[{len(typing.get_args(base))} numbers]"
