@@ -21,6 +21,7 @@ import torch
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.calibration import discounted, given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
+from clothcli.learn.grip_judge import grip_stats, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, resize_to, tactile_input
@@ -45,6 +46,7 @@ class LoadedModel:
     schema: Schema
     path: str
     temperatures: dict[str, float] = field(default_factory=dict)  # per head, fitted on validation (calibration.py)
+    grip_judge: dict | None = None  # P(good data) from the imprint's statistics (grip_judge.py), in place of the head
 
 
 @dataclass
@@ -97,7 +99,7 @@ def load_model(path: str | Path, schema: Schema | None = None) -> LoadedModel:
     schema = schema or load_schema()
     check_schema(doc, schema, p)
     return LoadedModel(model_from_checkpoint(doc), doc["network"], doc["arch"], tuple(doc["input_hw"]),
-                       list(doc["head_keys"]), schema, str(p), temperatures_of(doc))
+                       list(doc["head_keys"]), schema, str(p), temperatures_of(doc), doc.get("grip_judge"))
 
 
 def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str, **extra) -> Prediction:
@@ -158,6 +160,9 @@ def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source
     """The network on the frames it reads (the max-contact frame, or the 9 of the video network)."""
     x = _network_input(model, frame_at, index, n_frames, background)
     probs = {k: v[0] for k, v in _forward(model, x).items()}
+    if model.grip_judge is not None and GRIP_HEAD in probs:  # the max-contact frame: the video's last
+        good = float(p_good(model.grip_judge, grip_stats(x[0, -1] if x.ndim == 5 else x[0])))
+        probs[GRIP_HEAD] = np.array([1.0 - good, good])
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
 

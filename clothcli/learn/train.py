@@ -49,6 +49,7 @@ from clothcli.learn.datasets import (
     make_loader,
     prepare_samples,
 )
+from clothcli.learn.grip_judge import fit_judge, grip_stats
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.options import learning_kinds
@@ -324,6 +325,8 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
         out_dir.mkdir(parents=True, exist_ok=True)
         split.save(out_dir / SPLIT_FILE)
     counts = {k: len(v) for k, v in parts.items()}
+    judge = previous.get("grip_judge") if previous else (_fit_grip_judge(config.network, root, parts["train"], cache,
+                                                                         spec.input_hw) if grip else None)
     # a last batch of one sample would make BatchNorm's batch statistics meaningless
     drop_last = len(train_set) > config.batch * env.world_size
     steps_per_epoch = len(_loader(train_set, config.batch, 0, True, config.seed, 0, env, drop_last))
@@ -350,11 +353,25 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
                 payload["calibration"] = {"method": "temperature", "fitted_on": "validation",
                                           "n": len(val_set), "temperatures": temperatures}
                 payload["dataset_id"] = dataset_id
+                payload["grip_judge"] = judge
                 save_checkpoint(ckpt_path, payload)
                 _write_metrics(out_dir / METRICS_FILE, history)
             ddp.barrier(env)
     return TrainResult(ckpt_path, history, trained_s, counts, prepared.unreadable, prepared.scanned,
                        prepared.added, startup_s, config.threads or 0)
+
+
+def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, input_hw) -> dict[str, Any] | None:
+    """The grip judge (learn/grip_judge.py) on the training split's inputs as the network sees them, without
+    augmentation: the reviewed valid iterations against the poor grips (the grip-quality head's targets)."""
+    if not samples:
+        return None
+    inputs = make_dataset(network, root, samples, cache, input_hw, False, 0)
+    stats = []
+    for i in range(len(inputs)):
+        x = inputs[i][0].numpy()
+        stats.append(grip_stats(x[-1] if x.ndim == 4 else x))  # video: its last frame is the max-contact one
+    return fit_judge(np.array(stats), np.array([s.targets[-1] == 1 for s in samples]))
 
 
 @dataclass

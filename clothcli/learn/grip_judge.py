@@ -1,0 +1,73 @@
+"""The grip judge: P(the touch gave good data) from a few global statistics of the imprint, learnt from the reviews.
+
+Why beside the network's grip-quality head: on the simulated benchmark the head, sharing the trunk with the
+eleven property heads, learns cues of the garments it trained on and told poor grips from good ones on unseen
+garments with an AUROC of 0.59, while a logistic regression on these thirteen numbers of the same image (the
+network's own input) reached 0.72: poor data shows in how the imprint looks as a whole (a faint or smeared
+relief is weak in contrast for its sharpness, a bare part of the pad shortens the imprint, a seam's ridge moves
+its centre), which a linear model on global statistics reads the same way on any garment. It is fitted when
+the tactile network is trained with its grip-quality head (good: valid iterations; poor: contact, yet the review
+said invalid), stored in the model file, and read by `infer` and `explore` in place of the head.
+
+Pure functions on arrays; nothing here reads files.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+
+from clothcli.learn.preprocess import TACTILE_SCALE
+
+STATS = ("mean_r", "mean_g", "mean_b", "std_r", "std_g", "std_b", "abs_mean", "area_30", "area_60",
+         "centroid_row", "extent_rows", "extent_cols", "gradient")
+L2 = 1.0  # ridge penalty on the standardised coefficients (a prior, not fitted to a figure)
+MIN_PER_CLASS = 5  # fewer poor (or good) reviewed grips than this: no judge, the head stands
+_NEWTON_STEPS = 50
+
+
+def grip_stats(x: np.ndarray) -> np.ndarray:
+    """The network's tactile input (C, h, w): (frame − background) / TACTILE_SCALE, global view in channels 0-2
+    → the thirteen statistics of STATS (change in intensity levels; areas and extents as shares of the image)."""
+    diff = np.asarray(x, np.float32)[:3] * np.float32(TACTILE_SCALE)
+    change = np.abs(diff).sum(axis=0)
+    h, w = change.shape
+    strong = change > 60.0
+    rows = np.flatnonzero(strong.any(axis=1))
+    cols = np.flatnonzero(strong.any(axis=0))
+    grey = diff.mean(axis=0)
+    gradient = float(np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)).mean())
+    return np.array([*diff.mean(axis=(1, 2)), *diff.std(axis=(1, 2)), np.abs(diff).mean(), (change > 30.0).mean(),
+                     strong.mean(), np.nonzero(strong)[0].mean() / h if strong.any() else 0.0,
+                     (rows[-1] - rows[0] + 1) / h if rows.size else 0.0,
+                     (cols[-1] - cols[0] + 1) / w if cols.size else 0.0, gradient], np.float64)
+
+
+def fit_judge(stats: np.ndarray, good: np.ndarray) -> dict[str, Any] | None:
+    """Ridge logistic regression (Newton's method) of `good` on standardised `stats`; None when either class
+    has fewer than MIN_PER_CLASS examples. Returned as plain lists, to be stored in the model file."""
+    x, y = np.asarray(stats, np.float64), np.asarray(good, np.float64)
+    if len(x) == 0 or min(int(y.sum()), int(len(y) - y.sum())) < MIN_PER_CLASS:
+        return None
+    mean, std = x.mean(axis=0), x.std(axis=0) + 1e-9
+    z = np.hstack([(x - mean) / std, np.ones((len(x), 1))])
+    coef = np.zeros(z.shape[1])
+    penalty = np.diag([L2] * (z.shape[1] - 1) + [0.0])  # the intercept is not shrunk
+    for _ in range(_NEWTON_STEPS):
+        p = 1.0 / (1.0 + np.exp(-z @ coef))
+        gradient = z.T @ (p - y) + penalty @ coef
+        hessian = (z * (p * (1.0 - p))[:, None]).T @ z + penalty
+        step = np.linalg.solve(hessian, gradient)
+        coef -= step
+        if np.abs(step).max() < 1e-8:
+            break
+    return {"stats": list(STATS), "mean": mean.tolist(), "std": std.tolist(), "coef": coef[:-1].tolist(),
+            "bias": float(coef[-1]), "n_good": int(y.sum()), "n_poor": int(len(y) - y.sum())}
+
+
+def p_good(judge: dict[str, Any], stats: np.ndarray) -> np.ndarray:
+    """P(good data) for each row of `stats` (or one row)."""
+    z = (np.asarray(stats, np.float64) - np.asarray(judge["mean"])) / np.asarray(judge["std"])
+    return 1.0 / (1.0 + np.exp(-(z @ np.asarray(judge["coef"]) + float(judge["bias"]))))

@@ -1,0 +1,78 @@
+"""The grip judge (learn/grip_judge.py): P(good data) from thirteen global statistics of the network's own
+input, fitted from the reviews when the tactile network trains with its grip-quality head, stored in the
+model file, and read by inference in place of the head."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from learn_store import make_learn_store
+
+from clothcli.learn.grip_judge import MIN_PER_CLASS, STATS, fit_judge, grip_stats, p_good
+from clothcli.learn.infer import load_model, predict_iteration
+from clothcli.learn.preprocess import TACTILE_SCALE, tactile_input
+from clothcli.learn.train import TrainConfig, train
+from clothcli.store.catalog import Catalog
+from clothcli.store.recording import open_iteration, stored_contact
+
+
+def test_the_statistics_of_an_imprint():
+    x = np.zeros((3, 64, 80), np.float32)
+    x[:, 16:48, 20:40] = 40.0 / TACTILE_SCALE  # a 32 × 20 patch, 40 levels brighter in every channel
+    stats = dict(zip(STATS, grip_stats(x), strict=True))
+    share = 32 * 20 / (64 * 80)
+    assert stats["mean_r"] == pytest.approx(40 * share, rel=1e-5) and stats["abs_mean"] == pytest.approx(40 * share)
+    assert stats["area_60"] == pytest.approx(share) and stats["area_30"] == pytest.approx(share)
+    assert stats["extent_rows"] == pytest.approx(32 / 64) and stats["extent_cols"] == pytest.approx(20 / 80)
+    assert stats["centroid_row"] == pytest.approx(31.5 / 64) and stats["gradient"] > 0
+    blank = dict(zip(STATS, grip_stats(np.zeros((6, 64, 80), np.float32)), strict=True))  # (a fovea is ignored)
+    assert all(v == 0 for v in blank.values())
+
+
+def test_the_fit_is_the_penalised_maximum_likelihood_and_needs_both_classes():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, len(STATS))) * rng.uniform(0.5, 20, len(STATS))  # unstandardised, as stats are
+    logit = 1.5 * x[:, 0] / x[:, 0].std() - 1.0 * x[:, 12] / x[:, 12].std() + 0.3
+    good = rng.random(400) < 1 / (1 + np.exp(-logit))
+    judge = fit_judge(x, good)
+    assert judge["n_good"] == good.sum() and judge["n_poor"] == (~good).sum()
+    coef = np.asarray(judge["coef"])
+    assert coef[0] > 1.0 and coef[12] < -0.6 and np.abs(np.delete(coef, [0, 12])).max() < 0.4
+    # at the optimum the gradient of the penalised log-likelihood vanishes
+    z = (x - np.asarray(judge["mean"])) / np.asarray(judge["std"])
+    p = p_good(judge, x)
+    assert np.abs(z.T @ (p - good) + 1.0 * coef).max() < 1e-6 and abs((p - good).sum()) < 1e-6
+    assert p_good(judge, x[0]).shape == () and 0 < float(p_good(judge, x[0])) < 1
+    few = good.copy()
+    few[np.flatnonzero(~good)[MIN_PER_CLASS - 1:]] = True  # only MIN_PER_CLASS - 1 poor grips left
+    assert fit_judge(x, few) is None and fit_judge(x[:0], good[:0]) is None
+
+
+@pytest.fixture(scope="module")
+def reviewed(tmp_path_factory):
+    """A learning store in which a reviewer marked some contact iterations invalid: poor grips."""
+    root = make_learn_store(tmp_path_factory.mktemp("judge") / "data", n_garments=6, iterations=6, n_frames=12,
+                            failed_every=100)
+    with Catalog.open(root) as catalog:
+        rows = [r for r in catalog.iterations() if r.contact]
+        for row in rows[::3]:
+            catalog.add_review(row.id, "invalid", source="person", author="test", note="poor contact")
+    return root
+
+
+def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewed, tmp_path):
+    train(reviewed, tmp_path / "m", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
+    model = load_model(tmp_path / "m")
+    judge = model.grip_judge
+    assert judge is not None and judge["n_poor"] >= MIN_PER_CLASS and judge["stats"] == list(STATS)
+    with Catalog.open(reviewed, create=False) as catalog:
+        path = reviewed / next(r.path for r in catalog.iterations() if r.contact)
+    with open_iteration(path) as h5:
+        index = stored_contact(h5).max_contact_index
+        x = tactile_input(h5["gelsight/frames"][index], h5["gelsight/background"][()], model.input_hw)
+    prediction = predict_iteration(model, path)
+    assert prediction.grip_quality == pytest.approx(float(p_good(judge, grip_stats(x))), abs=1e-12)
+    train(reviewed, tmp_path / "paper", TrainConfig(network="tactile", epochs=1, batch=4, threads=1,
+                                                    grip_head=False))
+    paper = load_model(tmp_path / "paper")
+    assert paper.grip_judge is None and predict_iteration(paper, path).grip_quality is None
