@@ -5,12 +5,13 @@
 
 Every collected iteration with automatic contact of the chosen garments (default: the model's unseen ones)
 is predicted as `explore` predicts a trial (calibrated probabilities); its confidence is the washing method's
-top probability, discounted by the grip-quality head where the model has one (`explore/decision.py`). Printed:
+top probability, discounted by P(good data) where the model has a grip-quality head (`explore/decision.py`; P(good)
+is the grip judge's, `learn/grip_judge.py`, where the model file holds one). Printed:
 the AUROC of that confidence for good against poor grips
 (the simulator's `x_sim_grip_quality`; never read by training), the same within each garment (mean over
 garments that have both), per poor cause, and the share of each kind that reaches the stop threshold. The
 offline twin of `explore --evaluate`'s last line, without exploring (minutes instead of a quarter hour); its
-grips are the random collection grips, not the depth network's. Also printed: the AUROC of the head's P(good)
+grips are the random collection grips, not the depth network's. Also printed: the AUROC of P(good)
 alone and of the undiscounted top probability (the paper's confidence).
 """
 
