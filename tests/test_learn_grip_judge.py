@@ -76,3 +76,22 @@ def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewe
                                                     grip_head=False))
     paper = load_model(tmp_path / "paper")
     assert paper.grip_judge is None and predict_iteration(paper, path).grip_quality is None
+
+
+def test_the_video_networks_judge_reads_its_max_contact_frame(reviewed, tmp_path):
+    train(reviewed, tmp_path / "v", TrainConfig(network="video", epochs=1, batch=4, threads=1))
+    model = load_model(tmp_path / "v")
+    image = load_model(_image_model(reviewed, tmp_path))
+    assert model.grip_judge is not None and model.grip_judge["coef"] == pytest.approx(image.grip_judge["coef"])
+    with Catalog.open(reviewed, create=False) as catalog:
+        path = reviewed / next(r.path for r in catalog.iterations() if r.contact)
+    with open_iteration(path) as h5:
+        index = stored_contact(h5).max_contact_index
+        x = tactile_input(h5["gelsight/frames"][index], h5["gelsight/background"][()], model.input_hw)
+    assert predict_iteration(model, path).grip_quality == pytest.approx(float(p_good(model.grip_judge,
+                                                                                    grip_stats(x))), abs=1e-12)
+
+
+def _image_model(root, tmp_path):
+    train(root, tmp_path / "i", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
+    return tmp_path / "i"
