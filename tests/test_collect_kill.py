@@ -1,8 +1,9 @@
 """SIGKILL of a real `clothcli collect` process at ten random moments: nothing finished is lost or damaged.
 
 After every kill: each indexed iteration's file opens and agrees with its row, no temporary file sits
-under a final name, `clothcli data check` finds no error, and `--resume` continues the same session
-(same seed, same sensor) until it is complete.
+under a final name, `clothcli data check` finds no error but the one documented crash state (a finished file
+whose row a kill before the COMMIT lost: an orphan, an error that `--fix` or `--resume` indexes), and
+`--resume` continues the same session (same seed, same sensor) until it is complete.
 """
 
 import os
@@ -23,13 +24,14 @@ CLI = str(Path(sys.executable).with_name("clothcli"))
 PLANNED = 14
 
 
-def _check_intact(root: Path, after_resume: bool = False) -> tuple[str | None, int]:
-    """(session id, iterations indexed) after a kill, asserting that everything stored is whole."""
+def _check_intact(root: Path, after_resume: bool = False) -> tuple[str | None, int, set[str]]:
+    """(session id, iterations indexed, unindexed finished files) after a kill, asserting that everything
+    stored is whole."""
     with Catalog.open(root) as catalog:
         sessions = catalog.sessions(42)
         assert len(sessions) <= 1
         if not sessions:
-            return None, 0
+            return None, 0, set()
         session_id = sessions[0]["session_id"]
         rows = catalog.iterations(session_id=session_id)
         assert [r.iteration_index for r in rows] == list(range(len(rows)))  # no gaps
@@ -45,7 +47,7 @@ def _check_intact(root: Path, after_resume: bool = False) -> tuple[str | None, i
         # iteration's finished file without its row (`--resume` indexes it). Nothing else may be unindexed.
         allowed = set() if after_resume else {f"iter_{len(rows):04d}.h5"}
         assert finals - indexed <= allowed, sorted(finals - indexed)
-    return session_id, len(rows)
+    return session_id, len(rows), finals - indexed
 
 
 def _files(root: Path) -> int:
@@ -60,7 +62,7 @@ def _wait_until_writing(root: Path, proc: subprocess.Popen, timeout_s: float = 6
         time.sleep(0.01)
 
 
-def test_sigkill_at_random_moments_then_resume(tmp_path):
+def test_sigkill_at_random_moments_then_resume(tmp_path, capsys):
     rig = sim_rig_file(tmp_path, name="rig.yaml")
     root = tmp_path / "data"
     rng = np.random.default_rng(20180521)
@@ -83,15 +85,19 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         finished = finished or proc.returncode == 0  # it may complete between poll() and the kill
         assert finished or proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
         proc.stderr.close()
-        session_id, done = _check_intact(root)
-        assert run(["--data", str(root), "data", "check"]) == 0
+        session_id, done, orphans = _check_intact(root)
+        capsys.readouterr()
+        assert run(["--data", str(root), "data", "check"]) == (1 if orphans else 0)  # the orphan is an error
+        out = capsys.readouterr().out
+        assert f"{1 if orphans else 0} error(s)" in out and ("orphaned" in out) == bool(orphans)  # (a dead
+        # writer's temporary file is a warning)
         kills_after_progress += int(done > done_before)
         done_before = done
         if done >= PLANNED:
             break
     assert kills_after_progress >= 3  # the kills fell mid-session, between and inside iterations
     assert run(["--data", str(root), "collect", "--garment", "42", "--resume", session_id]) == 0
-    assert _check_intact(root, after_resume=True) == (session_id, PLANNED)
+    assert _check_intact(root, after_resume=True) == (session_id, PLANNED, set())
     with Catalog.open(root) as catalog:
         assert catalog.session(session_id)["status"] == "finished"
         assert not [p for p in catalog.root.rglob("*") if is_partial(p)]  # resume cleared dead writers' temps
