@@ -110,3 +110,23 @@ def test_a_terminal_confirms_and_yes_skips_the_question(tmp_path):
     assert child.exitstatus == 0 and "start?" not in (child.before or "")
     with Catalog.open(root) as catalog:
         assert len(catalog.iterations()) == 1
+
+
+def test_the_time_estimate_counts_each_garments_session_and_what_is_left(tmp_path):
+    from clothcli.collect.dataset import GARMENT_SECONDS, GarmentJob, estimate_dataset
+
+    def jobs(garments: int, iterations: int) -> list:
+        return [GarmentJob(str(tmp_path / "new"), g, iterations, 0) for g in range(garments)]
+
+    size = (320, 240)
+    many = estimate_dataset(tmp_path / "new", jobs(24, 3), size, 1)
+    few = estimate_dataset(tmp_path / "new", jobs(6, 12), size, 1)
+    assert many.iterations == few.iterations == 72 and many.bytes == few.bytes
+    assert many.seconds - few.seconds == pytest.approx(18 * GARMENT_SECONDS)  # 18 more garment sessions
+    two = estimate_dataset(tmp_path / "new", jobs(24, 3), size, 2)
+    assert two.seconds < many.seconds
+    # a re-run counts only what is missing: a finished garment adds no session time
+    root = tmp_path / "data"
+    assert run(["--data", str(root), "sim", "dataset", *TINY, "--yes"]) == 0
+    done = estimate_dataset(root, [GarmentJob(str(root), 1, 1, 0)], (32, 24), 1)  # (garment ids start at 1)
+    assert done.iterations == 0 and done.seconds == 0.0

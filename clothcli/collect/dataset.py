@@ -43,13 +43,17 @@ PRESETS = {
 # Size and time of one simulated iteration, measured on the default rig: format 2 stores frames raw (3 bytes
 # per pixel, a checksum per chunk); ~0.63 MB per iteration is the rest (the deflated depth image, patch,
 # background). Frames per iteration: 26.6 on average, 9 to 60, over 36 iterations of `sim dataset --garments 6
-# --iterations 6 --seed 3` (slipped grips record the longest closures); the paper's rig records 10-25. Time:
-# one core of this project's 2-core machine, quiet. Estimates err high: they guard the disk.
+# --iterations 6 --seed 3` (slipped grips record the longest closures); the paper's rig records 10-25; the full
+# benchmark of `## Learning` averaged 11.9. Disk estimates err high: they guard the disk. Time, on one core of
+# this project's 2-core machine, quiet: each garment's session (scene, cameras) then each iteration, fitted to
+# `--garments 24 --iterations 3 -j 1` at 160x120, 320x240 and 640x480 (31.8, 32.4, 41.3 s) and the benchmark's
+# 153 x 12 at 320x240 on 2 workers (238 s); the constants before (0.12 s + 0.2 us/px, no garment term) were 2x low.
 FRAMES_PER_ITERATION = 30
 FRAME_BYTES_PER_PIXEL = 3.0
 ITERATION_OVERHEAD_BYTES = 0.63e6
-ITERATION_SECONDS = 0.12
-ITERATION_SECONDS_PER_PIXEL = 0.2e-6
+GARMENT_SECONDS = 0.72
+ITERATION_SECONDS = 0.16
+ITERATION_SECONDS_PER_PIXEL = 0.46e-6
 WORKER_START_SECONDS = 3.0  # a spawned worker imports numpy, h5py and the simulator before its first iteration
 FREE_SPACE_MARGIN = 1.1  # refuse unless the free space exceeds the estimate by 10 %
 
@@ -78,10 +82,12 @@ def iteration_seconds(tactile_size: tuple[int, int]) -> float:
 def estimate_dataset(root: Path, jobs: list[GarmentJob], tactile_size: tuple[int, int], n_workers: int
                      ) -> DatasetEstimate:
     """Disk and time the jobs will still take at this GelSight resolution, and the free space where they go."""
-    todo = remaining_iterations(root, jobs)
+    left = remaining_per_job(root, jobs)
+    todo = sum(left)
     parallel = max(1, min(n_workers, os.cpu_count() or 1, len(jobs)))
     where = existing_folder(root)
-    seconds = WORKER_START_SECONDS + todo * iteration_seconds(tactile_size) / parallel if todo else 0.0
+    work = sum(n > 0 for n in left) * GARMENT_SECONDS + todo * iteration_seconds(tactile_size)
+    seconds = WORKER_START_SECONDS + work / parallel if todo else 0.0
     return DatasetEstimate(todo, todo * iteration_bytes(tactile_size), seconds, free_bytes(where), where)
 
 
@@ -97,16 +103,16 @@ def free_bytes(folder: Path) -> int:
     return int(shutil.disk_usage(folder).free)
 
 
-def remaining_iterations(root: Path, jobs: list[GarmentJob]) -> int:
-    """Iterations the jobs still have to collect: a re-run of the same command skips what is stored."""
+def remaining_per_job(root: Path, jobs: list[GarmentJob]) -> list[int]:
+    """Per job, the iterations it still has to collect: a re-run of the same command skips what is stored."""
     if not (Path(root) / CATALOG_FILENAME).exists():
-        return sum(j.iterations for j in jobs)
+        return [j.iterations for j in jobs]
     with Catalog.open(root, create=False, readonly=None) as catalog:
-        left = 0
+        left = []
         for job in jobs:
             existing = dataset_session(catalog, job.garment_id, job.dataset_seed)
             done = catalog.next_iteration_index(existing["session_id"]) if existing else 0
-            left += max(0, job.iterations - done)
+            left.append(max(0, job.iterations - done))
     return left
 
 
