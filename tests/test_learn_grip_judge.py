@@ -60,9 +60,14 @@ def reviewed(tmp_path_factory):
     return root
 
 
-def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewed, tmp_path):
-    train(reviewed, tmp_path / "m", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
+def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewed, tmp_path, capsys):
+    from clothcli.cli.app import run
+
+    assert run(["--data", str(reviewed), "train", "tactile", "--epochs", "1", "--batch", "4", "--threads", "1",
+                "--out", str(tmp_path / "m")]) == 0
     model = load_model(tmp_path / "m")
+    said = " ".join(capsys.readouterr().out.split())
+    assert f"grip judge: fitted on {model.grip_judge['n_good']} good and {model.grip_judge['n_poor']} poor" in said
     judge = model.grip_judge
     assert judge is not None and judge["n_poor"] >= MIN_PER_CLASS and judge["stats"] == list(STATS)
     with Catalog.open(reviewed, create=False) as catalog:

@@ -49,7 +49,7 @@ from clothcli.learn.datasets import (
     make_loader,
     prepare_samples,
 )
-from clothcli.learn.grip_judge import fit_judge, grip_stats
+from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, grip_stats
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.options import learning_kinds
@@ -327,6 +327,9 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     counts = {k: len(v) for k, v in parts.items()}
     judge = previous.get("grip_judge") if previous else (_fit_grip_judge(config.network, root, parts["train"], cache,
                                                                          spec.input_hw) if grip else None)
+    if grip and not previous and env.is_main and console:
+        console.print(f"grip judge: fitted on {judge['n_good']} good and {judge['n_poor']} poor grips" if judge else
+                      f"grip judge: fewer than {MIN_PER_CLASS} reviewed poor (or good) grips, P(good) from the head")
     # a last batch of one sample would make BatchNorm's batch statistics meaningless
     drop_last = len(train_set) > config.batch * env.world_size
     steps_per_epoch = len(_loader(train_set, config.batch, 0, True, config.seed, 0, env, drop_last))
