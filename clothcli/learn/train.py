@@ -325,9 +325,10 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
         out_dir.mkdir(parents=True, exist_ok=True)
         split.save(out_dir / SPLIT_FILE)
     counts = {k: len(v) for k, v in parts.items()}
-    judge = previous.get("grip_judge") if previous else (_fit_grip_judge(config.network, root, parts["train"], cache,
-                                                                         spec.input_hw) if grip else None)
-    if grip and not previous and env.is_main and console:
+    fit_judge_here = grip and not previous and env.is_main  # (only rank 0 saves the model)
+    judge = previous.get("grip_judge") if previous else (
+        _fit_grip_judge(config.network, root, parts["train"], cache, spec.input_hw) if fit_judge_here else None)
+    if fit_judge_here and console:
         console.print(f"grip judge: fitted on {judge['n_good']} good and {judge['n_poor']} poor grips" if judge else
                       f"grip judge: fewer than {MIN_PER_CLASS} reviewed poor (or good) grips, P(good) from the head")
     # a last batch of one sample would make BatchNorm's batch statistics meaningless
