@@ -29,6 +29,7 @@ import torch
 
 from clothcli.learn.checkpoint import load_checkpoint, resolve_model_path
 from clothcli.learn.datasets import MISSING, collect_samples
+from clothcli.learn.grip_judge import change_stats
 from clothcli.learn.splits import Split
 from clothcli.learn.train import labelled, partition
 from clothcli.schema import load_schema
@@ -45,17 +46,8 @@ L2 = 1e-2  # ridge penalty on the standardised features
 def image_stats(frame: np.ndarray, background: np.ndarray) -> list[float]:
     diff = frame.astype(np.float32) - background.astype(np.float32)
     h, w = diff.shape[:2]
-    change = np.abs(diff).sum(axis=2)
-    mask = change > 60
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    centroid = float(np.nonzero(mask)[0].mean() / h) if mask.any() else 0.0
     grey = cv2.resize(diff.mean(axis=2), (max(w // 4, 1), max(h // 4, 1)), interpolation=cv2.INTER_AREA)
-    gradient = float(np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)).mean())
-    return [*diff.mean(axis=(0, 1)).tolist(), *diff.std(axis=(0, 1)).tolist(), float(np.abs(diff).mean()),
-            float((change > 30).mean()), float(mask.mean()), centroid,
-            float((rows[-1] - rows[0] + 1) / h) if rows.size else 0.0,
-            float((cols[-1] - cols[0] + 1) / w) if cols.size else 0.0, gradient]
+    return change_stats(diff, grey)
 
 
 def features(root: Path, rel_path: str) -> list[float]:

@@ -31,18 +31,25 @@ _NEWTON_STEPS = 50
 def grip_stats(x: np.ndarray) -> np.ndarray:
     """The network's tactile input (C, h, w): (frame − background) / TACTILE_SCALE, global view in channels 0-2
     → the thirteen statistics of STATS (change in intensity levels; areas and extents as shares of the image)."""
-    diff = np.asarray(x, np.float32)[:3] * np.float32(TACTILE_SCALE)
-    change = np.abs(diff).sum(axis=0)
+    diff = np.asarray(x, np.float32)[:3].transpose(1, 2, 0) * np.float32(TACTILE_SCALE)
+    return np.array(change_stats(diff, diff.mean(axis=2)), np.float64)
+
+
+def change_stats(diff: np.ndarray, grey: np.ndarray) -> list[float]:
+    """STATS of a change image (H, W, 3) in intensity levels, the gradient taken on `grey` (the change's mean over
+    the channels, at whatever resolution the caller reads texture). Shared with bench/audit_shortcuts.py."""
+    change = np.abs(diff).sum(axis=2)
     h, w = change.shape
     strong = change > 60.0
     rows = np.flatnonzero(strong.any(axis=1))
     cols = np.flatnonzero(strong.any(axis=0))
-    grey = diff.mean(axis=0)
+    grey = np.asarray(grey, np.float32)
     gradient = float(np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)).mean())
-    return np.array([*diff.mean(axis=(1, 2)), *diff.std(axis=(1, 2)), np.abs(diff).mean(), (change > 30.0).mean(),
-                     strong.mean(), np.nonzero(strong)[0].mean() / h if strong.any() else 0.0,
-                     (rows[-1] - rows[0] + 1) / h if rows.size else 0.0,
-                     (cols[-1] - cols[0] + 1) / w if cols.size else 0.0, gradient], np.float64)
+    return [*diff.mean(axis=(0, 1)).tolist(), *diff.std(axis=(0, 1)).tolist(), float(np.abs(diff).mean()),
+            float((change > 30.0).mean()), float(strong.mean()),
+            float(np.nonzero(strong)[0].mean() / h) if strong.any() else 0.0,
+            float((rows[-1] - rows[0] + 1) / h) if rows.size else 0.0,
+            float((cols[-1] - cols[0] + 1) / w) if cols.size else 0.0, gradient]
 
 
 def fit_judge(stats: np.ndarray, good: np.ndarray) -> dict[str, Any] | None:
