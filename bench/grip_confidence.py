@@ -4,15 +4,16 @@
                                                [--json FILE]
 
 Every collected iteration with automatic contact of the chosen garments (default: the model's unseen ones)
-is predicted as `explore` predicts a trial (calibrated probabilities); its confidence is the washing method's
-top probability, discounted by P(good data) where the model has a grip-quality head (`explore/decision.py`; P(good)
-is the grip judge's, `learn/grip_judge.py`, where the model file holds one). Printed:
-the AUROC of that confidence for good against poor grips
+is predicted as `explore` predicts a trial (calibrated probabilities). Its confidence under the two stop rules
+(`explore/decision.py`): `washing`, the washing method's top probability discounted by P(good data) where the
+model has a grip-quality head, and `good-data`, P(good data) itself (the grip judge's, `learn/grip_judge.py`, where
+the model file holds one). Printed: the AUROC of the washing confidence for good against poor grips
 (the simulator's `x_sim_grip_quality`; never read by training), the same within each garment (mean over
-garments that have both), per poor cause, and the share of each kind that reaches the stop threshold. The
-offline twin of `explore --evaluate`'s last line, without exploring (minutes instead of a quarter hour); its
-grips are the random collection grips, not the depth network's. Also printed: the AUROC of P(good)
-alone and of the undiscounted top probability (the paper's confidence).
+garments that have both), per poor cause, and the share of each kind that reaches the stop threshold; then
+the AUROC of P(good) (the good-data rule's confidence), and the share of each kind it stops on; and the AUROC of
+the undiscounted top probability (the paper's confidence). The offline twin of `explore --evaluate`'s last line,
+without exploring (minutes instead of a quarter hour); its grips are the random collection grips, not the depth
+network's.
 """
 
 from __future__ import annotations
@@ -64,18 +65,24 @@ def measure(root: Path, model_path: Path, which: str) -> dict:
     within = [auroc(conf[garments == g], good[garments == g]) for g in sorted(set(garments.tolist()))]
     within = [a for a in within if a is not None]
     causes: dict[str, float | None] = {}
+    causes_p_good: dict[str, float | None] = {}
     for cause in sorted({c for r in rows if r[2] != "good" for c in r[2].split("+")}):
         poor = np.array([cause in r[2].split("+") for r in rows])
         keep = good | poor
         causes[cause] = auroc(conf[keep], good[keep])
+        causes_p_good[cause] = None if p_good is None else auroc(p_good[keep], good[keep])
     return {"set": which, "contact_iterations": len(rows), "poor": int((~good).sum()),
             "auroc": auroc(conf, good), "auroc_p_good": None if p_good is None else auroc(p_good, good),
             "auroc_undiscounted": auroc(raw, good), "auroc_within_garment": float(np.mean(within)) if within else None,
-            "garments_with_both": len(within), "auroc_by_cause": causes,
+            "garments_with_both": len(within), "auroc_by_cause": causes, "auroc_p_good_by_cause": causes_p_good,
             "mean_confidence_good": float(conf[good].mean()) if good.any() else None,
             "mean_confidence_poor": float(conf[~good].mean()) if (~good).any() else None,
             "confident_good": float((conf[good] >= CONFIDENCE_THRESHOLD).mean()) if good.any() else None,
-            "confident_poor": float((conf[~good] >= CONFIDENCE_THRESHOLD).mean()) if (~good).any() else None}
+            "confident_poor": float((conf[~good] >= CONFIDENCE_THRESHOLD).mean()) if (~good).any() else None,
+            "good_data_stops_good": None if p_good is None or not good.any() else
+            float((p_good[good] >= CONFIDENCE_THRESHOLD).mean()),
+            "good_data_stops_poor": None if p_good is None or not (~good).any() else
+            float((p_good[~good] >= CONFIDENCE_THRESHOLD).mean())}
 
 
 def _fmt(v) -> str:
@@ -97,8 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     result["model"] = str(model_path)
     for key, value in result.items():
-        if key == "auroc_by_cause":
-            print("auroc_by_cause: " + ", ".join(f"{c} {_fmt(a)}" for c, a in value.items()))
+        if key in ("auroc_by_cause", "auroc_p_good_by_cause"):
+            print(f"{key}: " + ", ".join(f"{c} {_fmt(a)}" for c, a in value.items()))
         else:
             print(f"{key}: {_fmt(value)}")
     if args.json:

@@ -60,12 +60,15 @@ def test_unreachable_threshold_runs_every_trial_and_stores_each(store, capsys):
         assert rec.attrs["policy"] == "depth_net"
         assert rec.attrs["explore_confident"] == logged["confident"] is False
         assert rec.contact == logged["contact"]
+        assert rec.attrs["explore_stop_rule"] == doc["stop_on"] == "washing"  # no reviews, so no grip judge
         if logged["washing_method_probability"] is not None:
-            assert rec.attrs["explore_confidence"] == pytest.approx(logged["washing_method_probability"])
+            assert rec.attrs["explore_confidence"] == pytest.approx(logged["confidence"])
+            assert logged["confidence"] == pytest.approx(logged["washing_method_probability"])
+            assert rec.attrs["explore_washing_probability"] == pytest.approx(logged["washing_method_probability"])
     if doc["method"] == "fallback":  # the most confident contact trial stands in
         contact = [t for t in doc["trial_log"] if t["contact"]] or doc["trial_log"]
-        best = max(t["washing_method_probability"] or 0 for t in contact)
-        assert doc["trial_log"][doc["decided_by_trial"] - 1]["washing_method_probability"] == best
+        best = max(t["confidence"] or 0 for t in contact)
+        assert doc["trial_log"][doc["decided_by_trial"] - 1]["confidence"] == best
     assert run(["--data", str(store.root), "data", "check"]) == 0
 
 
@@ -92,6 +95,31 @@ def test_fuse_answers_with_the_product_of_the_contact_trials(store, capsys):
                         "--seed", "7")
     assert doc["fuse"] is True and doc["method"] == "fused" and doc["decided_by_trial"] is None
     assert all(0.0 < p["probability"] <= 1.0 for p in doc["prediction"])
+
+
+def test_the_good_data_rule_reads_p_good(store, capsys):
+    doc = _explore_json(store, capsys, "--garment", "2", "--threshold", "1.0", "--max-trials", "2", "--seed", "5",
+                        "--stop-on", "good-data")
+    assert doc["stop_on"] == "good-data"
+    for rec, logged in zip(_records(store, doc["session_id"]), doc["trial_log"], strict=True):
+        assert rec.attrs["explore_stop_rule"] == "good-data"
+        if logged["confidence"] is not None:
+            assert logged["confidence"] == pytest.approx(logged["p_good_data"])
+            assert rec.attrs["explore_confidence"] == pytest.approx(logged["p_good_data"])
+
+
+def test_a_model_without_the_grip_head_stops_on_the_washing_method(store, tmp_path, capsys):
+    """No P(good data) to stop on: the default is the paper's rule, and asking for good-data is one clear line."""
+    paper = tmp_path / "paper"
+    assert run(["--data", str(store.root), "train", "tactile", "--epochs", "1", "--workers", "0", "--batch", "8",
+                "--device", "cpu", "--no-grip-head", "--out", str(paper)]) == 0
+    argv = ["--data", str(store.root), "explore", "--tactile-model", str(paper), "--depth-model", str(store.depth),
+            "--rig", str(store.rig), "--garment", "1", "--max-trials", "1", "--seed", "3"]
+    _one_line_error(capsys, argv + ["--stop-on", "good-data"], "has no grip-quality head")
+    assert _sessions(store) == []
+    capsys.readouterr()
+    assert run(argv + ["--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stop_on"] == "washing"
 
 
 def test_rich_tables_name_the_deciding_trial(store, capsys):
@@ -169,6 +197,7 @@ def test_bad_inputs_are_one_line(store, tmp_path, capsys):
         (base + ["--evaluate", "--garments", "99"] + t + d, "garment 99 is not in the catalog"),
         (base + ["--evaluate", "--repeats", "0"] + t + d, "--repeats"),
         (base + ["--garment", "1", "--compare-policies"] + t + d, "go with --evaluate"),
+        (base + ["--garment", "1", "--stop-on", "luck"] + t + d, "--stop-on 'luck'"),
         (["--data", str(store.root), "explore", "--rig", str(tmp_path / "no.yaml"), "--garment", "1"] + t + d,
          "no such rig file"),
     ]

@@ -7,7 +7,17 @@ import numpy as np
 import pytest
 
 from clothcli.explore.compare import Comparison, sign_test_p
-from clothcli.explore.decision import TrialView, first_trial, fuse, is_confident, last_confident, normalised_product
+from clothcli.explore.decision import (
+    GOOD_DATA,
+    TrialView,
+    confidence,
+    first_trial,
+    fuse,
+    is_confident,
+    last_confident,
+    normalised_product,
+)
+from clothcli.learn.options import GRIP_HEAD
 
 
 def trial(contact: bool, washing: list[float] | None, thickness: list[float] | None = None) -> TrialView:
@@ -97,3 +107,44 @@ def test_comparison_pairs_trials_by_index():
     assert c.pairs == {"both": 1, "policy_only": 1, "baseline_only": 1, "neither": 1}
     assert c.rate("policy") == 0.5 and c.rate("baseline", held=True) == 0.5
     assert "sign test p = 1.000" in c.summary_line()
+
+
+def judged(contact: bool, washing: list[float], p_good: float) -> TrialView:
+    return TrialView(contact, {"washing_method": np.array(washing), GRIP_HEAD: np.array([1 - p_good, p_good])})
+
+
+def test_the_good_data_rule_stops_on_p_good_whatever_the_washing_method_says():
+    sure_but_poor = judged(True, [0.99, 0.01], 0.4)
+    unsure_but_good = judged(True, [0.55, 0.45], 0.9)
+    assert confidence(unsure_but_good.probs, GOOD_DATA) == pytest.approx(0.9)
+    assert is_confident(unsure_but_good, 0.75, GOOD_DATA) and not is_confident(sure_but_poor, 0.75, GOOD_DATA)
+    assert not is_confident(judged(False, [0.5, 0.5], 0.99), 0.75, GOOD_DATA)  # a miss is never confident
+    assert not is_confident(TrialView(True, {"washing_method": np.array([0.99, 0.01])}), 0.01, GOOD_DATA)
+    d = last_confident([sure_but_poor, unsure_but_good, sure_but_poor], 0.75, GOOD_DATA)
+    assert d.method == "confident" and d.decided_by == 1
+    fallback = last_confident([judged(True, [0.9, 0.1], 0.5), judged(True, [0.6, 0.4], 0.7)], 0.75, GOOD_DATA)
+    assert fallback.method == "fallback" and fallback.decided_by == 1  # the likeliest good data
+    assert fuse([sure_but_poor, unsure_but_good], 0.75, GOOD_DATA).confident is True
+    assert fuse([sure_but_poor, sure_but_poor], 0.75, GOOD_DATA).confident is False
+    assert first_trial([unsure_but_good], 0.75, GOOD_DATA).confident is True
+
+
+def test_the_default_stop_rule_is_good_data_only_where_the_model_has_a_grip_judge():
+    """A head trained without reviewed poor grips says "good" everywhere: only a fitted judge makes P(good data) a
+    stop rule by default. (LoadedModel without a network: the rule reads only the heads and the judge.)"""
+    from clothcli.errors import ModelError
+    from clothcli.explore.loop import ExploreSettings
+    from clothcli.learn.infer import LoadedModel
+
+    def model(keys, judge):
+        return LoadedModel(None, "tactile", "compact", (64, 80), keys, None, "m.pt", {}, judge)
+
+    judged, head_only, paper = (model(["washing_method", GRIP_HEAD], {"stats": []}),
+                                model(["washing_method", GRIP_HEAD], None), model(["washing_method"], None))
+    assert ExploreSettings().for_model(judged).stop_on == GOOD_DATA
+    assert ExploreSettings().for_model(head_only).stop_on == "washing"
+    assert ExploreSettings().for_model(paper).stop_on == "washing"
+    assert ExploreSettings(stop_on="washing").for_model(judged).stop_on == "washing"
+    assert ExploreSettings(stop_on=GOOD_DATA).for_model(head_only).stop_on == GOOD_DATA
+    with pytest.raises(ModelError, match="no grip-quality head"):
+        ExploreSettings(stop_on=GOOD_DATA).for_model(paper)

@@ -1,6 +1,6 @@
 """The grip judge (learn/grip_judge.py): P(good data) from thirteen global statistics of the network's own
-input, fitted from the reviews when the tactile network trains with its grip-quality head, stored in the
-model file, and read by inference in place of the head."""
+input and three of the contact verdict's touched share per frame, fitted from the reviews when the tactile
+network trains with its grip-quality head, stored in the model file, and read by inference in place of the head."""
 
 from __future__ import annotations
 
@@ -8,7 +8,17 @@ import numpy as np
 import pytest
 from learn_store import make_learn_store
 
-from clothcli.learn.grip_judge import MIN_PER_CLASS, STATS, fit_judge, grip_stats, p_good
+from clothcli.learn.grip_judge import (
+    DYNAMICS,
+    FEATURES,
+    MIN_PER_CLASS,
+    STATS,
+    contact_dynamics,
+    fit_judge,
+    grip_stats,
+    judge_features,
+    p_good,
+)
 from clothcli.learn.infer import load_model, predict_iteration
 from clothcli.learn.preprocess import TACTILE_SCALE, tactile_input
 from clothcli.learn.train import TrainConfig, train
@@ -29,9 +39,21 @@ def test_the_statistics_of_an_imprint():
     assert all(v == 0 for v in blank.values())
 
 
+def test_the_dynamics_of_the_touched_share():
+    scores = np.array([0.0, 0.01, 0.05, 0.12, 0.20, 0.26, 0.30, 0.30, 0.29])
+    peak, when, rise = contact_dynamics(scores, 7)  # the verdict's frame: the latest of the maximal ones
+    assert peak == pytest.approx(0.30) and when == pytest.approx(7 / 8) and rise == pytest.approx(0.30 - 0.20)
+    assert contact_dynamics(scores, 1) == pytest.approx([0.01, 1 / 8, 0.01])  # fewer than 3 frames before it
+    assert contact_dynamics(np.zeros(0), -1) == [0.0, 0.0, 0.0]
+    x = np.zeros((3, 64, 80), np.float32)
+    features = judge_features(x, scores, 7)
+    assert len(features) == len(FEATURES) == len(STATS) + len(DYNAMICS)
+    assert features[len(STATS):].tolist() == pytest.approx([0.30, 7 / 8, 0.10])
+
+
 def test_the_fit_is_the_penalised_maximum_likelihood_and_needs_both_classes():
     rng = np.random.default_rng(0)
-    x = rng.normal(size=(400, len(STATS))) * rng.uniform(0.5, 20, len(STATS))  # unstandardised, as stats are
+    x = rng.normal(size=(400, len(FEATURES))) * rng.uniform(0.5, 20, len(FEATURES))  # unstandardised, as they are
     logit = 1.5 * x[:, 0] / x[:, 0].std() - 1.0 * x[:, 12] / x[:, 12].std() + 0.3
     good = rng.random(400) < 1 / (1 + np.exp(-logit))
     judge = fit_judge(x, good)
@@ -46,6 +68,18 @@ def test_the_fit_is_the_penalised_maximum_likelihood_and_needs_both_classes():
     few = good.copy()
     few[np.flatnonzero(~good)[MIN_PER_CLASS - 1:]] = True  # only MIN_PER_CLASS - 1 poor grips left
     assert fit_judge(x, few) is None and fit_judge(x[:0], good[:0]) is None
+    with pytest.raises(ValueError):
+        fit_judge(x[:, :len(STATS)], good)  # columns and names must agree
+
+
+def test_a_judge_fitted_on_the_image_statistics_alone_still_reads_them():
+    """A model file from before DYNAMICS existed stores a judge over STATS: it reads those columns only."""
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(200, len(FEATURES)))
+    good = x[:, 0] + 0.5 * rng.normal(size=200) > 0
+    old = fit_judge(x[:, :len(STATS)], good, STATS)
+    assert old["stats"] == list(STATS)
+    assert p_good(old, x) == pytest.approx(p_good(old, np.hstack([x[:, :len(STATS)], 1e3 * x[:, len(STATS):]])))
 
 
 @pytest.fixture(scope="module")
@@ -69,14 +103,10 @@ def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewe
     said = " ".join(capsys.readouterr().out.split())
     assert f"grip judge: fitted on {model.grip_judge['n_good']} good and {model.grip_judge['n_poor']} poor" in said
     judge = model.grip_judge
-    assert judge is not None and judge["n_poor"] >= MIN_PER_CLASS and judge["stats"] == list(STATS)
-    with Catalog.open(reviewed, create=False) as catalog:
-        path = reviewed / next(r.path for r in catalog.iterations() if r.contact)
-    with open_iteration(path) as h5:
-        index = stored_contact(h5).max_contact_index
-        x = tactile_input(h5["gelsight/frames"][index], h5["gelsight/background"][()], model.input_hw)
+    assert judge is not None and judge["n_poor"] >= MIN_PER_CLASS and judge["stats"] == list(FEATURES)
+    path, features = _contact_features(reviewed, model)
     prediction = predict_iteration(model, path)
-    assert prediction.grip_quality == pytest.approx(float(p_good(judge, grip_stats(x))), abs=1e-12)
+    assert prediction.grip_quality == pytest.approx(float(p_good(judge, features)), abs=1e-12)
     train(reviewed, tmp_path / "paper", TrainConfig(network="tactile", epochs=1, batch=4, threads=1,
                                                     grip_head=False))
     paper = load_model(tmp_path / "paper")
@@ -88,13 +118,20 @@ def test_the_video_networks_judge_reads_its_max_contact_frame(reviewed, tmp_path
     model = load_model(tmp_path / "v")
     image = load_model(_image_model(reviewed, tmp_path))
     assert model.grip_judge is not None and model.grip_judge["coef"] == pytest.approx(image.grip_judge["coef"])
-    with Catalog.open(reviewed, create=False) as catalog:
-        path = reviewed / next(r.path for r in catalog.iterations() if r.contact)
+    path, features = _contact_features(reviewed, model)
+    assert predict_iteration(model, path).grip_quality == pytest.approx(float(p_good(model.grip_judge, features)),
+                                                                        abs=1e-12)
+
+
+def _contact_features(root, model):
+    """The first contact iteration's path and its FEATURES, computed here from the file."""
+    with Catalog.open(root, create=False) as catalog:
+        path = root / next(r.path for r in catalog.iterations() if r.contact)
     with open_iteration(path) as h5:
-        index = stored_contact(h5).max_contact_index
+        stored = stored_contact(h5)
+        index = stored.max_contact_index
         x = tactile_input(h5["gelsight/frames"][index], h5["gelsight/background"][()], model.input_hw)
-    assert predict_iteration(model, path).grip_quality == pytest.approx(float(p_good(model.grip_judge,
-                                                                                    grip_stats(x))), abs=1e-12)
+    return path, judge_features(x, stored.frame_scores, index)
 
 
 def _image_model(root, tmp_path):

@@ -21,11 +21,11 @@ def _fmt(value: float | None, digits: int = 2) -> str:
 
 
 def exploration_tables(doc: dict[str, Any]) -> tuple[Table, Table]:
-    trials = Table("Trial", "Outcome", "Depth score", "Washing-method p", "Confident",
-                   title=f"garment {doc['garment_id']}: session {doc['session_id']}")
+    trials = Table("Trial", "Outcome", "Depth score", "P(good data)", "Washing-method p", "Confident",
+                   title=f"garment {doc['garment_id']}: session {doc['session_id']} (stop rule {doc['stop_on']})")
     for t in doc["trial_log"]:
-        trials.add_row(str(t["trial"]), t["outcome"], _fmt(t["depth_score"]), _fmt(t["washing_method_probability"]),
-                       "yes" if t["confident"] else "no")
+        trials.add_row(str(t["trial"]), t["outcome"], _fmt(t["depth_score"]), _fmt(t["p_good_data"]),
+                       _fmt(t["washing_method_probability"]), "yes" if t["confident"] else "no")
     how = {"confident": f"trial {doc['decided_by_trial']} (confident)",
            "fallback": f"no trial reached {doc['threshold']:.2f}: the most confident contact trial "
                        f"({doc['decided_by_trial']})",
@@ -54,7 +54,10 @@ def register(app: typer.Typer) -> None:
         tactile_model: Path = typer.Option(..., "--tactile-model", help="Tactile (or video) model file or folder."),
         depth_model: Path = typer.Option(..., "--depth-model", help="Depth (grip-success) model file or folder."),
         threshold: float = typer.Option(0.75, "--threshold",
-                                        help="Washing-method top probability that ends the exploration."),
+                                        help="The confidence (of --stop-on) that ends the exploration."),
+        stop_on: str = typer.Option(None, "--stop-on", help="What the confidence is: 'good-data' (P(good data) "
+                                    "from the grip judge; the default where the tactile model has one) or "
+                                    "'washing' (the washing method's top probability, the paper's rule)."),
         max_trials: int = typer.Option(5, "--max-trials", help="Trials at most per exploration."),
         fuse: bool = typer.Option(False, "--fuse", help="Answer with the normalised product of the contact trials' "
                                   "probabilities instead of the last confident trial (beyond the paper)."),
@@ -75,12 +78,12 @@ def register(app: typer.Typer) -> None:
                                     "all cores)."),
     ) -> None:
         """Explore a garment closed-loop: the depth network picks the grip, the tactile network predicts, and
-        the robot re-tries while the washing method's top probability stays below --threshold."""
+        the robot re-tries while the trial's confidence (--stop-on) stays below --threshold."""
         from clothcli.explore.evaluate import resolve_garments
         from clothcli.explore.loop import ExploreSettings, load_models
         from clothcli.schema import load_schema
 
-        settings = ExploreSettings(threshold, max_trials, fuse, str(rig) if rig else None)
+        settings = ExploreSettings(threshold, max_trials, fuse, str(rig) if rig else None, stop_on)
         settings.check()
         if evaluate:
             if garment is not None:
@@ -136,7 +139,7 @@ def _explore_one(catalog, models, settings, garment_id: int, seed: int | None, a
     def on_event(kind: str, payload: dict[str, Any]) -> None:
         if kind == "trial":
             t = payload["trial"]
-            progress.update(task, advance=1, note=f"trial {t.index + 1}: {t.outcome}, washing p "
+            progress.update(task, advance=1, note=f"trial {t.index + 1}: {t.outcome}, confidence "
                                                   f"{_fmt(t.confidence)}")
 
     with ctrl_c_finishes_iteration(stop), progress:

@@ -19,7 +19,7 @@ import numpy as np
 from clothcli.collect.session import StopRequest
 from clothcli.errors import ClothError, DeviceError, ModelError
 from clothcli.explore.compare import Comparison, paired_grips
-from clothcli.explore.decision import Decision
+from clothcli.explore.decision import GOOD_DATA, WASHING, Decision
 from clothcli.explore.loop import ExploreModels, ExploreSettings, explore_garment
 from clothcli.learn.calibration import auroc
 from clothcli.learn.checkpoint import load_checkpoint, model_split
@@ -27,6 +27,7 @@ from clothcli.learn.splits import Split, garment_list, split_conflicts
 from clothcli.schema import Schema
 from clothcli.store.catalog import Catalog
 
+STOP_RULE_WORDS = {GOOD_DATA: "(P(good data))", WASHING: "(washing method's top probability)"}
 COLUMNS = ("first", "retrial", "fused")  # without re-trial, with re-trial (last confident), fused
 EXPLORATION_STREAM = 0xE7_9105
 BASELINE_POLICY = "random"
@@ -77,8 +78,9 @@ class ExplorationOutcome:
     contacts: list[bool]
     confident: bool  # the re-trial answer reached the threshold
     correct: dict[str, dict[str, bool]]  # column → property key → whether the answer matched the label
-    # per trial with contact: (the confidence, the simulator's grip quality) — for the bad-grip AUROC
-    contact_trials: list[tuple[float, str]] = field(default_factory=list)
+    # per trial with contact: (its confidence under the stop rule, the washing method's discounted top probability,
+    # the simulator's grip quality) — for the bad-grip AUROC
+    contact_trials: list[tuple[float, float, str]] = field(default_factory=list)
 
 
 def score(decision: Decision, truth: dict[str, int]) -> dict[str, bool]:
@@ -132,31 +134,42 @@ class TableThree:
         values = [a for a in (self.accuracy(column, k, garments) for k in self.names) if a is not None]
         return float(np.mean(values)) if values else None
 
-    def graded_trials(self) -> list[tuple[float, bool]]:
-        """(confidence, good grip) of every contact trial whose grip the simulator graded."""
-        return [(c, q == "good") for o in self.outcomes for c, q in o.contact_trials if q]
+    def graded_trials(self) -> list[tuple[float, float, bool]]:
+        """(confidence, washing probability, good grip) of every contact trial whose grip the simulator graded."""
+        return [(c, w, q == "good") for o in self.outcomes for c, w, q in o.contact_trials if q]
 
     @property
     def bad_grip_share(self) -> float | None:
         graded = self.graded_trials()
-        return float(np.mean([not good for _, good in graded])) if graded else None
+        return float(np.mean([not good for *_, good in graded])) if graded else None
+
+    def _graded_auroc(self, column: int) -> float | None:
+        graded = self.graded_trials()
+        return auroc(np.array([g[column] for g in graded]), np.array([g[-1] for g in graded])) if graded else None
 
     @property
     def bad_grip_auroc(self) -> float | None:
-        """How well the confidence ranks good grips above poor ones (the simulator's ground truth; 0.5: not at
-        all, 1: perfectly); None without graded grips of both kinds (a real rig grades none)."""
-        graded = self.graded_trials()
-        return auroc(np.array([c for c, _ in graded]), np.array([g for _, g in graded])) if graded else None
+        """How well the stop rule's confidence ranks good grips above poor ones (the simulator's ground truth;
+        0.5: not at all, 1: perfectly); None without graded grips of both kinds (a real rig grades none)."""
+        return self._graded_auroc(0)
+
+    @property
+    def washing_auroc(self) -> float | None:
+        """The same for the washing method's (discounted) top probability, the paper's confidence."""
+        return self._graded_auroc(1)
 
     def summary_line(self) -> str:
         line = (f"{len(self.outcomes)} explorations ({len(self.garments)} garments × {self.repeats}); "
                 f"mean trials {self.mean_trials:.2f}; easy garments (< 2 trials on average) "
-                f"{self.easy_share:.0%}; confident {self.confident_share:.0%}; threshold "
-                f"{self.settings.threshold:.2f}, at most {self.settings.max_trials} trials")
+                f"{self.easy_share:.0%}; confident {self.confident_share:.0%}; stop rule {self.settings.rule} "
+                f"{STOP_RULE_WORDS[self.settings.rule]} ≥ {self.settings.threshold:.2f}, at most "
+                f"{self.settings.max_trials} trials")
         area = self.bad_grip_auroc
         if area is not None:
-            line += (f"; poor grips among contact trials {self.bad_grip_share:.0%}, confidence separates good from "
-                     f"poor grips with AUROC {area:.2f}")
+            line += (f"; poor grips among contact trials {self.bad_grip_share:.0%}, the confidence separates good "
+                     f"from poor grips with AUROC {area:.2f}")
+            if self.settings.rule != WASHING:
+                line += f" (the washing method's probability: {self.washing_auroc:.2f})"
         return line
 
 
@@ -183,6 +196,7 @@ def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int],
     from clothcli.collect.policies import policy_by_name
 
     check_model_splits(models)
+    settings = settings.for_model(models.tactile)
     stop = stop or StopRequest()
     emit = on_event or (lambda kind, payload: None)
     result = TableThree(list(garments), repeats, seed, settings, {p.key: p.name for p in schema.properties},
@@ -199,7 +213,8 @@ def run_evaluation(catalog: Catalog, models: ExploreModels, garments: list[int],
                 gid, repeat, ex.session_id, ex.seed, len(ex.trials), ex.contacts, ex.retrial.confident,
                 {"first": score(ex.first, truth), "retrial": score(ex.retrial, truth),
                  "fused": score(ex.fused, truth)},
-                [(float(t.confidence), t.grip_quality) for t in ex.trials if t.contact and t.confidence is not None])
+                [(float(t.confidence), float(t.washing_probability), t.grip_quality)
+                 for t in ex.trials if t.contact and t.confidence is not None])
             if result.comparison is not None and ex.trials:
                 baseline, status, session_id = paired_grips(catalog, ex, policy_by_name(BASELINE_POLICY), stop)
                 _check_status(status, "", len(result.outcomes), total, session_id)

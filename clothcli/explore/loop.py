@@ -9,6 +9,7 @@ an interrupted exploration keeps every finished trial and `clothcli data check` 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import secrets
 from collections.abc import Callable
@@ -21,6 +22,9 @@ import numpy as np
 from clothcli.collect.session import SessionPlan, StopRequest, collect
 from clothcli.errors import ClothError, ModelError
 from clothcli.explore.decision import (
+    GOOD_DATA,
+    STOP_RULES,
+    WASHING,
     Decision,
     TrialView,
     confidence,
@@ -31,6 +35,7 @@ from clothcli.explore.decision import (
 )
 from clothcli.explore.policy import DepthNetPolicy
 from clothcli.learn.infer import CONFIDENCE_THRESHOLD, LoadedModel, Prediction, load_model, predict_record
+from clothcli.learn.options import GRIP_HEAD
 from clothcli.rig.config import DEFAULT_RIG_PATH
 from clothcli.schema import Schema, load_schema
 from clothcli.store.catalog import Catalog, make_session_id
@@ -44,16 +49,34 @@ Event = Callable[[str, dict[str, Any]], None]
 
 @dataclass(frozen=True)
 class ExploreSettings:
-    threshold: float = CONFIDENCE_THRESHOLD  # washing-method top probability that ends the exploration
+    threshold: float = CONFIDENCE_THRESHOLD  # the confidence (of `stop_on`) that ends the exploration
     max_trials: int = DEFAULT_MAX_TRIALS
     fuse: bool = False  # final answer: normalised product of the contact trials instead of the last confident
     rig_path: str | None = None  # None: the default simulated rig
+    stop_on: str | None = None  # decision.STOP_RULES; None: GOOD_DATA where the tactile model has a grip judge
 
     def check(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
             raise ClothError(f"--threshold must lie in (0, 1], got {self.threshold}")
         if self.max_trials < 1:
             raise ClothError(f"--max-trials must be at least 1, got {self.max_trials}")
+        if self.stop_on is not None and self.stop_on not in STOP_RULES:
+            raise ClothError(f"--stop-on {self.stop_on!r}: give one of {', '.join(STOP_RULES)}")
+
+    def for_model(self, tactile: LoadedModel) -> ExploreSettings:
+        """These settings with the stop rule resolved for `tactile`. The default is GOOD_DATA where the model has a
+        grip judge (it saw reviewed poor grips), else the paper's rule: a head trained without poor grips says
+        "good" everywhere. An explicit GOOD_DATA needs a grip-quality head at least."""
+        self.check()
+        if self.stop_on == GOOD_DATA and GRIP_HEAD not in tactile.keys:
+            raise ModelError(f"--stop-on {GOOD_DATA}: {tactile.path} has no grip-quality head (trained with "
+                             f"--no-grip-head); give --stop-on {WASHING}")
+        default = GOOD_DATA if tactile.grip_judge is not None and GRIP_HEAD in tactile.keys else WASHING
+        return dataclasses.replace(self, stop_on=self.stop_on or default)
+
+    @property
+    def rule(self) -> str:
+        return self.stop_on or WASHING
 
     @property
     def resolved_rig(self) -> str:
@@ -90,29 +113,39 @@ class Trial:
     confident: bool
     fault_reason: str = ""
     grip_quality: str = ""  # the simulator's ground truth ('good', or the causes of a poor grip); '' on a real rig
+    rule: str = WASHING  # the stop rule its confidence is read under (decision.STOP_RULES)
 
     def view(self) -> TrialView:
         return TrialView(self.contact, None if self.prediction is None else self.prediction.probabilities())
 
     @property
     def confidence(self) -> float | None:
-        """The washing method's top probability (the paper's confidence), None without a prediction."""
-        return None if self.prediction is None else confidence(self.view().probs)
+        """The confidence the stop rule reads, None without a prediction."""
+        return None if self.prediction is None else confidence(self.view().probs, self.rule)
+
+    @property
+    def washing_probability(self) -> float | None:
+        """The washing method's top probability, discounted by P(good data) (the paper's confidence)."""
+        return None if self.prediction is None else confidence(self.view().probs, WASHING)
 
     def attrs(self, threshold: float) -> dict[str, Any]:
         """Stored in the iteration file, so a trial's verdict can be read back without re-running the models."""
-        return {"explore_depth_score": math.nan if self.depth_score is None else float(self.depth_score),
-                "explore_confidence": math.nan if self.confidence is None else self.confidence,
+        def number(value: float | None) -> float:
+            return math.nan if value is None else float(value)
+
+        return {"explore_depth_score": number(self.depth_score), "explore_confidence": number(self.confidence),
+                "explore_washing_probability": number(self.washing_probability), "explore_stop_rule": self.rule,
                 "explore_confident": bool(self.confident), "explore_threshold": float(threshold)}
 
 
-def judge_trial(rec: IterationRecord, tactile: LoadedModel, depth_score: float | None, threshold: float) -> Trial:
+def judge_trial(rec: IterationRecord, tactile: LoadedModel, depth_score: float | None, threshold: float,
+                rule: str = WASHING) -> Trial:
     prediction = None
     if rec.n_frames > 0:
         prediction = predict_record(tactile, rec, f"trial {rec.iteration_index + 1}")
     trial = Trial(rec.iteration_index, rec.outcome, bool(rec.contact), depth_score, prediction, False,
-                  rec.fault_reason, str(rec.attrs.get("sim_grip_quality", "") or ""))
-    trial.confident = is_confident(trial.view(), threshold)
+                  rec.fault_reason, str(rec.attrs.get("sim_grip_quality", "") or ""), rule)
+    trial.confident = is_confident(trial.view(), threshold, rule)
     return trial
 
 
@@ -132,15 +165,15 @@ class Exploration:
 
     @property
     def first(self) -> Decision:
-        return first_trial(self.views(), self.settings.threshold)
+        return first_trial(self.views(), self.settings.threshold, self.settings.rule)
 
     @property
     def retrial(self) -> Decision:
-        return last_confident(self.views(), self.settings.threshold)
+        return last_confident(self.views(), self.settings.threshold, self.settings.rule)
 
     @property
     def fused(self) -> Decision:
-        return fuse(self.views(), self.settings.threshold)
+        return fuse(self.views(), self.settings.threshold, self.settings.rule)
 
     @property
     def final(self) -> Decision:
@@ -170,13 +203,15 @@ def exploration_dict(ex: Exploration, schema: Schema) -> dict[str, Any]:
     final = ex.final
     return {
         "garment_id": ex.garment_id, "session_id": ex.session_id, "seed": ex.seed, "status": ex.status,
-        "threshold": ex.settings.threshold, "max_trials": ex.settings.max_trials, "fuse": ex.settings.fuse,
+        "threshold": ex.settings.threshold, "stop_on": ex.settings.rule, "max_trials": ex.settings.max_trials,
+        "fuse": ex.settings.fuse,
         "trials": len(ex.trials), "method": final.method, "confident": final.confident,
         "decided_by_trial": None if final.decided_by is None else final.decided_by + 1,
         "prediction": named(final.probs, schema),
         "trial_log": [{"trial": t.index + 1, "outcome": t.outcome, "contact": t.contact,
-                       "depth_score": t.depth_score, "confident": t.confident,
-                       "washing_method_probability": t.confidence, "fault_reason": t.fault_reason,
+                       "depth_score": t.depth_score, "confident": t.confident, "confidence": t.confidence,
+                       "p_good_data": None if t.prediction is None else t.prediction.grip_quality,
+                       "washing_method_probability": t.washing_probability, "fault_reason": t.fault_reason,
                        "sim_grip_quality": t.grip_quality}
                       for t in ex.trials],
     }
@@ -196,7 +231,7 @@ def explore_garment(catalog: Catalog, garment_id: int, models: ExploreModels, se
                     seed: int | None = None, stop: StopRequest | None = None, on_event: Event | None = None,
                     extra: dict[str, Any] | None = None) -> Exploration:
     """Trials until one is confident or `max_trials` are done; every trial is stored."""
-    settings.check()
+    settings = settings.for_model(models.tactile)
     rig_path = settings.resolved_rig
     seed = int(seed) if seed is not None else secrets.randbelow(2**31)
     plan = SessionPlan(
@@ -204,7 +239,7 @@ def explore_garment(catalog: Catalog, garment_id: int, models: ExploreModels, se
         planned_iterations=settings.max_trials, rig_path=rig_path, policy=DepthNetPolicy.name,
         device_overrides=sensor_overrides(catalog, garment_id, rig_path),
         extra={"tactile_model": models.tactile.path, "depth_model": models.depth.path,
-               "threshold": settings.threshold, "fuse": settings.fuse, **(extra or {})},
+               "threshold": settings.threshold, "stop_on": settings.rule, "fuse": settings.fuse, **(extra or {})},
     )
     policy = DepthNetPolicy(models.depth)
     trials: list[Trial] = []
@@ -216,7 +251,7 @@ def explore_garment(catalog: Catalog, garment_id: int, models: ExploreModels, se
         emit(kind, payload)
 
     def on_record(rec: IterationRecord) -> bool:
-        trial = judge_trial(rec, models.tactile, policy.last_score, settings.threshold)
+        trial = judge_trial(rec, models.tactile, policy.last_score, settings.threshold, settings.rule)
         rec.attrs.update(trial.attrs(settings.threshold))
         trials.append(trial)
         emit("trial", {"trial": trial, "plan": plan})

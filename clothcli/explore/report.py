@@ -49,9 +49,11 @@ def to_dict(t: TableThree) -> dict[str, Any]:
                "with_retrial_easy": ("retrial", easy), "fused": ("fused", None)}
     return {
         "garments": t.garments, "repeats": t.repeats, "seed": t.seed, "threshold": t.settings.threshold,
+        "stop_on": t.settings.rule,
         "max_trials": t.settings.max_trials, "explorations": len(t.outcomes), "mean_trials": t.mean_trials,
         "easy_garments": easy, "easy_share": t.easy_share, "confident_share": t.confident_share,
         "bad_grip_share": t.bad_grip_share, "bad_grip_auroc": t.bad_grip_auroc,
+        "washing_auroc": t.washing_auroc,
         "trials_by_garment": {str(g): v for g, v in t.trials_by_garment().items()},
         "properties": [{"key": key, "name": name, "chance": t.chance[key],
                         **{col: (t.accuracy(c, key, g) if g is None or g else None)

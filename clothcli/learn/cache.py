@@ -134,6 +134,16 @@ class Prepared:
     chunks: list[int] = field(default_factory=list)  # and its background's then the window's frames' offsets
 
 
+def contact_measure_of(h5) -> tuple[np.ndarray, int]:
+    """(touched share per frame, max-contact frame) of an open recording: the stored measure where it is the
+    current verdict's, else measured here (`max_contact_of` picks the same frame)."""
+    stored = stored_contact(h5)
+    if stored.verdict_version == VERDICT_VERSION and stored.max_contact_index >= 0:
+        return stored.frame_scores, stored.max_contact_index
+    verdict = judge_contact(h5["gelsight/frames"][()], h5["gelsight/background"][()])
+    return verdict.frame_scores, max(verdict.max_contact_index, 0)
+
+
 def max_contact_of(h5) -> tuple[int, int, bool, np.ndarray | None]:
     """(max-contact frame, frame count, scanned, all frames if they had to be decoded) of an open recording."""
     stored = stored_contact(h5)

@@ -2,12 +2,16 @@
 
 Why beside the network's grip-quality head: on the simulated benchmark the head, sharing the trunk with the
 eleven property heads, learns cues of the garments it trained on and told poor grips from good ones on unseen
-garments with an AUROC of 0.59, while a logistic regression on these thirteen numbers of the same image (the
+garments with an AUROC of 0.59, while a logistic regression on thirteen numbers of the same image (the
 network's own input) reached 0.72: poor data shows in how the imprint looks as a whole (a faint or smeared
 relief is weak in contrast for its sharpness, a bare part of the pad shortens the imprint, a seam's ridge moves
-its centre), which a linear model on global statistics reads the same way on any garment. It is fitted when
-the tactile network is trained with its grip-quality head (good: valid iterations; poor: contact, yet the review
-said invalid), stored in the model file, and read by `infer` and `explore` in place of the head.
+its centre), which a linear model on global statistics reads the same way on any garment. Three more numbers
+come from the contact verdict's touched share per frame (how much of the pad the cloth finally covers, when
+the press peaked in the closure, and whether it was still spreading there): a partial or light grip covers
+less of the pad, and a creeping fold is still spreading when the gripper stops; with them the judge reaches
+0.79 (README, "Grip judge"). It is fitted when the tactile network is trained with its grip-quality head (good:
+valid iterations; poor: contact, yet the review said invalid), stored in the model file, and read by `infer`
+and `explore` in place of the head.
 
 Pure functions on arrays; nothing here reads files.
 """
@@ -24,6 +28,9 @@ from clothcli.learn.preprocess import TACTILE_SCALE
 STATS = ("mean_r", "mean_g", "mean_b", "std_r", "std_g", "std_b", "abs_mean", "area_30", "area_60",
          "centroid_row", "extent_rows", "extent_cols", "gradient")
 L2 = 1.0  # ridge penalty on the standardised coefficients (a prior, not fitted to a figure)
+DYNAMICS = ("contact_peak", "peak_time", "contact_rise")
+FEATURES = STATS + DYNAMICS  # the order of `judge_features`; a judge stores the names it was fitted on
+RISE_FRAMES = 3  # "still spreading": the touched share gained over this many frames up to the peak
 MIN_PER_CLASS = 5  # fewer poor (or good) reviewed grips than this: no judge, the head stands
 _NEWTON_STEPS = 50
 
@@ -52,10 +59,28 @@ def change_stats(diff: np.ndarray, grey: np.ndarray) -> list[float]:
             float((cols[-1] - cols[0] + 1) / w) if cols.size else 0.0, gradient]
 
 
-def fit_judge(stats: np.ndarray, good: np.ndarray) -> dict[str, Any] | None:
-    """Ridge logistic regression (Newton's method) of `good` on standardised `stats`; None when either class
-    has fewer than MIN_PER_CLASS examples. Returned as plain lists, to be stored in the model file."""
-    x, y = np.asarray(stats, np.float64), np.asarray(good, np.float64)
+def contact_dynamics(frame_scores: np.ndarray, index: int) -> list[float]:
+    """DYNAMICS of the contact verdict's touched share per frame (`judge_contact`), `index` the max-contact frame:
+    the share there, the frame's place in the closure (0 first, 1 last) and the share gained over RISE_FRAMES."""
+    scores = np.asarray(frame_scores, np.float64)
+    if scores.size == 0:
+        return [0.0, 0.0, 0.0]
+    index = int(np.clip(index, 0, scores.size - 1))
+    return [float(scores[index]), index / max(scores.size - 1, 1),
+            float(scores[index] - scores[max(index - RISE_FRAMES, 0)])]
+
+
+def judge_features(x: np.ndarray, frame_scores: np.ndarray, index: int) -> np.ndarray:
+    """FEATURES of one touch: `grip_stats` of the network's input at the max-contact frame, then its dynamics."""
+    return np.array([*grip_stats(x), *contact_dynamics(frame_scores, index)], np.float64)
+
+
+def fit_judge(features: np.ndarray, good: np.ndarray, names: tuple[str, ...] = FEATURES) -> dict[str, Any] | None:
+    """Ridge logistic regression (Newton's method) of `good` on standardised `features` (columns `names`); None
+    when either class has fewer than MIN_PER_CLASS examples. Returned as plain lists, for the model file."""
+    x, y = np.asarray(features, np.float64), np.asarray(good, np.float64)
+    if x.ndim != 2 or x.shape[1] != len(names):
+        raise ValueError(f"features have {x.shape[-1] if x.ndim else 0} columns, names {len(names)}")
     if len(x) == 0 or min(int(y.sum()), int(len(y) - y.sum())) < MIN_PER_CLASS:
         return None
     mean, std = x.mean(axis=0), x.std(axis=0) + 1e-9
@@ -70,11 +95,14 @@ def fit_judge(stats: np.ndarray, good: np.ndarray) -> dict[str, Any] | None:
         coef -= step
         if np.abs(step).max() < 1e-8:
             break
-    return {"stats": list(STATS), "mean": mean.tolist(), "std": std.tolist(), "coef": coef[:-1].tolist(),
+    return {"stats": list(names), "mean": mean.tolist(), "std": std.tolist(), "coef": coef[:-1].tolist(),
             "bias": float(coef[-1]), "n_good": int(y.sum()), "n_poor": int(len(y) - y.sum())}
 
 
-def p_good(judge: dict[str, Any], stats: np.ndarray) -> np.ndarray:
-    """P(good data) for each row of `stats` (or one row)."""
-    z = (np.asarray(stats, np.float64) - np.asarray(judge["mean"])) / np.asarray(judge["std"])
+def p_good(judge: dict[str, Any], features: np.ndarray) -> np.ndarray:
+    """P(good data) for each row of `features` (FEATURES columns; or one row). A judge reads the columns it was
+    fitted on, so one fitted before DYNAMICS existed (its "stats" are STATS) reads the image statistics only."""
+    columns = [FEATURES.index(name) for name in judge["stats"]]
+    chosen = np.asarray(features, np.float64)[..., columns]
+    z = (chosen - np.asarray(judge["mean"])) / np.asarray(judge["std"])
     return 1.0 / (1.0 + np.exp(-(z @ np.asarray(judge["coef"]) + float(judge["bias"]))))

@@ -21,7 +21,7 @@ import torch
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.calibration import discounted, given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.grip_judge import grip_stats, p_good
+from clothcli.learn.grip_judge import judge_features, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, resize_to, tactile_input
@@ -140,7 +140,7 @@ def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarra
                              f"{frames.shape[1:3]}; they must come from the same sensor")
     verdict = judge_contact(frames, background)
     return _predict_chosen(model, frames.__getitem__, background, source, verdict.contact,
-                           max(verdict.max_contact_index, 0), len(frames))
+                           max(verdict.max_contact_index, 0), verdict.frame_scores)
 
 
 def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, background: np.ndarray) -> np.ndarray:
@@ -156,12 +156,15 @@ def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, back
 
 
 def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source: str, contact: bool, index: int,
-                    n_frames: int) -> Prediction:
-    """The network on the frames it reads (the max-contact frame, or the 9 of the video network)."""
+                    frame_scores: np.ndarray) -> Prediction:
+    """The network on the frames it reads (the max-contact frame, or the 9 of the video network); `frame_scores`:
+    the contact verdict's touched share per frame (the grip judge reads it)."""
+    n_frames = len(frame_scores)
     x = _network_input(model, frame_at, index, n_frames, background)
     probs = {k: v[0] for k, v in _forward(model, x).items()}
     if model.grip_judge is not None and GRIP_HEAD in probs:  # the max-contact frame: the video's last
-        good = float(p_good(model.grip_judge, grip_stats(x[0, -1] if x.ndim == 5 else x[0])))
+        features = judge_features(x[0, -1] if x.ndim == 5 else x[0], frame_scores, index)
+        good = float(p_good(model.grip_judge, features))
         probs[GRIP_HEAD] = np.array([1.0 - good, good])
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
@@ -169,11 +172,12 @@ def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source
 def predict_record(model: LoadedModel, rec, source: str) -> Prediction:
     """A record in memory (e.g. an exploration trial just recorded): its stored max-contact frame when the
     current verdict computed it, else the frames are judged here."""
-    stale = rec.verdict_version != VERDICT_VERSION or rec.max_contact_index < 0 or rec.n_frames == 0
+    stale = (rec.verdict_version != VERDICT_VERSION or rec.frame_scores is None or rec.max_contact_index < 0
+             or rec.n_frames == 0)
     if stale or model.network == "depth":  # (a depth model: predict_frames says so in one line)
         return predict_frames(model, rec.frames_rgb, rec.background_rgb, source)
     return _predict_chosen(model, rec.frames_rgb.__getitem__, rec.background_rgb, source, bool(rec.contact),
-                           rec.max_contact_index, rec.n_frames)
+                           rec.max_contact_index, np.asarray(rec.frame_scores))
 
 
 def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -203,7 +207,7 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         scratch = np.empty(raw.scratch_bytes, np.uint8)
         background = resize_to(raw.background(scratch), model.input_hw)
         return _predict_chosen(model, lambda i: raw.frame(i, scratch), background, str(path),
-                               bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.n_frames)
+                               bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.frame_scores)
     except (KeyError, OSError) as exc:
         raise RecordingError(f"{path}: damaged recording ({exc})") from None
     finally:

@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from clothcli.errors import ClothError, ModelError
 from clothcli.learn import ddp
+from clothcli.learn.cache import contact_measure_of
 from clothcli.learn.calibration import fit_temperatures
 from clothcli.learn.checkpoint import (
     CHECKPOINT_FILE,
@@ -49,7 +50,7 @@ from clothcli.learn.datasets import (
     make_loader,
     prepare_samples,
 )
-from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, grip_stats
+from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, judge_features
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.options import learning_kinds
@@ -58,6 +59,7 @@ from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
 from clothcli.store import durable
 from clothcli.store.catalog import Catalog, folder_writable, utc_now
+from clothcli.store.recording import open_iteration
 
 METRICS_FILE = "metrics.csv"
 SPLIT_FILE = "split.json"
@@ -367,15 +369,18 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
 
 def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, input_hw) -> dict[str, Any] | None:
     """The grip judge (learn/grip_judge.py) on the training split's inputs as the network sees them, without
-    augmentation: the reviewed valid iterations against the poor grips (the grip-quality head's targets)."""
+    augmentation, and their contact measure: the reviewed valid iterations against the poor grips (the
+    grip-quality head's targets)."""
     if not samples:
         return None
     inputs = make_dataset(network, root, samples, cache, input_hw, False, 0)
-    stats = []
-    for i in range(len(inputs)):
+    features = []
+    for i, sample in enumerate(samples):
         x = inputs[i][0].numpy()
-        stats.append(grip_stats(x[-1] if x.ndim == 4 else x))  # video: its last frame is the max-contact one
-    return fit_judge(np.array(stats), np.array([s.targets[-1] == 1 for s in samples]))
+        with open_iteration(root / sample.path) as h5:
+            scores, index = contact_measure_of(h5)
+        features.append(judge_features(x[-1] if x.ndim == 4 else x, scores, index))  # video: its last frame
+    return fit_judge(np.array(features), np.array([s.targets[-1] == 1 for s in samples]))
 
 
 @dataclass
