@@ -50,7 +50,7 @@ class Decision:
 
 def confidence(probs: Probs | None, rule: str = WASHING) -> float:
     """WASHING: the washing method's top probability, discounted by the grip-quality head where the network has
-    one; GOOD_DATA: P(good data) (0 without a grip-quality head: `check_rule` refuses such a model)."""
+    one; GOOD_DATA: P(good data) (0 without a grip-quality head: `ExploreSettings.for_model` refuses that)."""
     if probs is None:
         return 0.0
     if rule == GOOD_DATA:
