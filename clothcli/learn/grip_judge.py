@@ -9,9 +9,9 @@ its centre), which a linear model on global statistics reads the same way on any
 come from the contact verdict's touched share per frame (how much of the pad the cloth finally covers, when
 the press peaked in the closure, and whether it was still spreading there): a partial or light grip covers
 less of the pad, and a creeping fold is still spreading when the gripper stops; with them the judge reaches
-0.79 (README, "Grip judge"). It is fitted when the tactile network is trained with its grip-quality head (good:
-valid iterations; poor: contact, yet the review said invalid), stored in the model file, and read by `infer`
-and `explore` in place of the head.
+0.77 on unseen garments (README, "Grip judge"). It is fitted when the tactile network is trained with its
+grip-quality head (good: valid iterations; poor: contact, yet the review said invalid), stored in the model
+file, and read by `infer` and `explore` in place of the head.
 
 Pure functions on arrays; nothing here reads files.
 """
