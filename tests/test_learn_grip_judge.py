@@ -1,6 +1,7 @@
 """The grip judge (learn/grip_judge.py): P(good data) from thirteen global statistics of the network's own
-input and three of the contact verdict's touched share per frame, fitted from the reviews when the tactile
-network trains with its grip-quality head, stored in the model file, and read by inference in place of the head."""
+input, three of the contact verdict's touched share per frame and the gel check of the background, fitted from
+the reviews when the tactile network trains with its grip-quality head, stored in the model file, and read by
+inference in place of the head."""
 
 from __future__ import annotations
 
@@ -8,13 +9,16 @@ import numpy as np
 import pytest
 from learn_store import make_learn_store
 
+from clothcli.learn.gel_check import reference_backgrounds
 from clothcli.learn.grip_judge import (
+    CHECKS,
     DYNAMICS,
     FEATURES,
     MIN_PER_CLASS,
     STATS,
     contact_dynamics,
     fit_judge,
+    gel_deposit,
     grip_stats,
     judge_features,
     p_good,
@@ -47,8 +51,9 @@ def test_the_dynamics_of_the_touched_share():
     assert contact_dynamics(np.zeros(0), -1) == [0.0, 0.0, 0.0]
     x = np.zeros((3, 64, 80), np.float32)
     features = judge_features(x, scores, 7)
-    assert len(features) == len(FEATURES) == len(STATS) + len(DYNAMICS)
-    assert features[len(STATS):].tolist() == pytest.approx([0.30, 7 / 8, 0.10])
+    assert len(features) == len(FEATURES) == len(STATS) + len(DYNAMICS) + len(CHECKS)
+    assert features[len(STATS):len(STATS) + len(DYNAMICS)].tolist() == pytest.approx([0.30, 7 / 8, 0.10])
+    assert np.isnan(features[-1]) and judge_features(x, scores, 7, deposit=0.25)[-1] == 0.25  # the gel check
 
 
 def test_the_fit_is_the_penalised_maximum_likelihood_and_needs_both_classes():
@@ -70,6 +75,23 @@ def test_the_fit_is_the_penalised_maximum_likelihood_and_needs_both_classes():
     assert fit_judge(x, few) is None and fit_judge(x[:0], good[:0]) is None
     with pytest.raises(ValueError):
         fit_judge(x[:, :len(STATS)], good)  # columns and names must agree
+
+
+def test_a_gel_check_that_could_not_be_made_reads_as_the_average():
+    """Iterations of a gel without a reference (too few backgrounds, a video) carry NaN: the fit and P(good) read
+    it as the column's average, so it neither raises nor lowers P(good)."""
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(300, len(FEATURES)))
+    good = x[:, -1] + 0.5 * rng.normal(size=300) < 0  # a darker background: poor
+    x[::4, -1] = np.nan
+    judge = fit_judge(x, good)
+    assert np.isfinite(judge["coef"]).all() and judge["coef"][-1] < -0.5
+    assert judge["mean"][-1] == pytest.approx(np.nanmean(x[:, -1]))
+    known = x[1].copy()
+    known[-1] = judge["mean"][-1]
+    unknown = known.copy()
+    unknown[-1] = np.nan
+    assert float(p_good(judge, unknown)) == pytest.approx(float(p_good(judge, known)))
 
 
 def test_a_judge_fitted_on_the_image_statistics_alone_still_reads_them():
@@ -104,9 +126,17 @@ def test_training_with_the_grip_head_stores_a_judge_that_inference_reads(reviewe
     assert f"grip judge: fitted on {model.grip_judge['n_good']} good and {model.grip_judge['n_poor']} poor" in said
     judge = model.grip_judge
     assert judge is not None and judge["n_poor"] >= MIN_PER_CLASS and judge["stats"] == list(FEATURES)
+    # one reference background per gel of the training iterations: their per-pixel median at the network's input
+    backgrounds = _training_backgrounds(reviewed, tmp_path / "m")
+    expected = reference_backgrounds(backgrounds, model.input_hw)
+    assert expected and sorted(judge["gel_references"]) == sorted(expected)
+    for sensor, reference in expected.items():
+        assert np.array_equal(np.asarray(judge["gel_references"][sensor]), reference)
     path, features = _contact_features(reviewed, model)
+    assert np.isfinite(features[-1])  # the gel of this store has a reference
     prediction = predict_iteration(model, path)
     assert prediction.grip_quality == pytest.approx(float(p_good(judge, features)), abs=1e-12)
+    assert prediction.gel_deposit == features[-1]  # inference made the same gel check
     train(reviewed, tmp_path / "paper", TrainConfig(network="tactile", epochs=1, batch=4, threads=1,
                                                     grip_head=False))
     paper = load_model(tmp_path / "paper")
@@ -130,10 +160,53 @@ def _contact_features(root, model):
     with open_iteration(path) as h5:
         stored = stored_contact(h5)
         index = stored.max_contact_index
-        x = tactile_input(h5["gelsight/frames"][index], h5["gelsight/background"][()], model.input_hw)
-    return path, judge_features(x, stored.frame_scores, index)
+        background = h5["gelsight/background"][()]
+        x = tactile_input(h5["gelsight/frames"][index], background, model.input_hw)
+        deposit = gel_deposit(model.grip_judge, background, h5["gelsight"].attrs["sensor_id"])
+    return path, judge_features(x, stored.frame_scores, index, deposit)
+
+
+def _training_backgrounds(root, model_dir):
+    """(sensor id, background) of the model's training iterations that the judge was fitted on."""
+    from clothcli.learn.checkpoint import load_checkpoint
+    from clothcli.learn.splits import Split
+
+    split = Split.from_dict(load_checkpoint(model_dir)["split"])
+    train_paths = set(split.train_paths)
+    out = []
+    with Catalog.open(root, create=False) as catalog:
+        for row in catalog.iterations():
+            if row.path in train_paths:
+                with open_iteration(root / row.path) as h5:
+                    out.append((h5["gelsight"].attrs["sensor_id"], h5["gelsight/background"][()]))
+    return out
 
 
 def _image_model(root, tmp_path):
     train(root, tmp_path / "i", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
     return tmp_path / "i"
+
+
+def test_infer_says_when_the_gel_check_finds_a_deposit(reviewed, tmp_path, capsys):
+    """A copy of a recording whose background got a dark spot (as a deposit on the gel makes it): `infer` names
+    the check's finding and P(good data); the clean original gets no such line."""
+    import shutil
+
+    import h5py
+
+    from clothcli.cli.app import run
+
+    model_dir = _image_model(reviewed, tmp_path)
+    path, _ = _contact_features(reviewed, load_model(model_dir))
+    smudged = tmp_path / "smudged.h5"
+    shutil.copy(path, smudged)
+    with h5py.File(smudged, "r+") as h5:
+        background = h5["gelsight/background"][()]
+        h, w = background.shape[:2]
+        background[h // 4:3 * h // 4, w // 4:w // 2] //= 2  # an eighth of the image at half its light
+        h5["gelsight/background"][...] = background
+    capsys.readouterr()
+    assert run(["--data", str(reviewed), "infer", str(path), str(smudged), "--model", str(model_dir)]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert out.count("P(good data)") == 2 and out.count("gel check:") == 1
+    assert "of the gel darker than usual" in out

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from clothcli.cli.app import run
 from clothcli.rig.protocols import Pose
@@ -21,7 +22,7 @@ from clothcli.sim.garments import generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.learnability import held_fold
 from clothcli.sim.physics import decide_grip
-from clothcli.sim.press import Smudge, build_press
+from clothcli.sim.press import SMUDGE_HIDES_SHARE, Smudge, build_press
 from clothcli.sim.scene import build_scene
 from clothcli.sim.sensors import SimSensor, sensor_spec
 from clothcli.store.recording import read_iteration
@@ -124,3 +125,46 @@ def test_the_cause_is_stored_with_each_iteration_and_nothing_that_learns_reads_i
     learners = [*CLOTHCLI.glob("learn/*.py"), CLOTHCLI / "explore" / "decision.py", CLOTHCLI / "explore" / "policy.py"]
     for path in learners:
         assert "sim_" not in path.read_text().replace("sim_truth", ""), path
+
+
+def test_a_deposit_on_the_gel_shows_in_every_frame_and_dulls_the_imprint_under_it(sensor):
+    """Dirt sits on the coating, so the camera sees the gel through it in the background too: subtracting the
+    background leaves the press's change under it dulled by the light it takes (a smudge looks poor)."""
+    garment = next(g for g in (generate_garment(0, i) for i in range(60)) if g.textile == "denim")
+    good = dataclasses.replace(held_fold(garment, np.random.default_rng(2)), engagement_mm=11.0, angle_to_fold_rad=0.0)
+    optics = sensor.optics
+    shape = (optics.height, optics.width)
+    smudge = Smudge((0.6, 0.5), 3.0, 0.0, opacity=0.6)  # no thickness: the dulling alone
+    reflectance = smudge.reflectance(shape, optics.mm_per_px)
+    under = smudge.cover(shape, optics.mm_per_px) > 0.9
+    clear = ~(smudge.cover(shape, optics.mm_per_px) > 0.01)
+    press = build_press(garment, good, optics.dome_mm, optics.mm_per_px, np.random.default_rng(5), smudge)
+    frames = [sensor.render(press.indentation(20.0), press.shear_dir, press.shear_gain_mm, np.random.default_rng(6),
+                            r) for r in (None, reflectance)]
+    blanks = [sensor.blank(np.random.default_rng(7), r).astype(np.float32) for r in (None, reflectance)]
+    assert blanks[1][under].mean() < 0.5 * blanks[0][under].mean()  # a dark spot on the raw gel, before any touch
+    assert abs(blanks[1][clear].mean() - blanks[0][clear].mean()) < 1.0  # and nothing elsewhere
+    clean, dirty = (f.astype(np.float32) - b for f, b in zip(frames, blanks, strict=True))
+    assert np.abs(dirty[under]).mean() < 0.55 * np.abs(clean[under]).mean()  # the imprint dulled under it
+    assert abs(np.abs(dirty[clear]).mean() - np.abs(clean[clear]).mean()) < 0.5  # and as it was elsewhere
+
+
+def test_a_smudge_makes_a_grip_poor_where_it_hides_a_share_of_the_contact(tmp_path):
+    """A deposit off the cloth harms nothing: the grip is poor by the smudge only where it covers at least
+    SMUDGE_HIDES_SHARE of the pressed area (the share of bare pad that makes a grip partial)."""
+    contact = np.zeros((60, 80), bool)
+    contact[30:, :] = True
+    over, aside = Smudge((0.75, 0.5), 3.0, 0.1, 0.5), Smudge((0.1, 0.1), 0.5, 0.1, 0.5)
+    assert over.hidden_share(contact, 0.236) > SMUDGE_HIDES_SHARE > aside.hidden_share(contact, 0.236) == 0.0
+    rig = yaml.safe_load((CLOTHCLI.parent / "hardware" / "sim.yaml").read_text())
+    rig["sim"]["gel_smudge_probability"] = 1.0
+    (tmp_path / "rig.yaml").write_text(yaml.safe_dump(rig))
+    data = tmp_path / "data"
+    assert run(["--data", str(data), "sim", "dataset", "--garments", "2", "--iterations", "8", "--tactile-size",
+                "80x60", "--seed", "1", "--jobs", "1", "--rig", str(tmp_path / "rig.yaml")]) == 0
+    contact_attrs = [a for a in (read_iteration(p, frames=False).attrs for p in data.glob("recordings/*/*/*.h5"))
+                     if a.get("sim_grip") in ("hold", "slip")]
+    assert len(contact_attrs) >= 5
+    hides = [a["sim_smudge_hidden_share"] >= SMUDGE_HIDES_SHARE for a in contact_attrs]
+    assert [("smudge" in a["sim_grip_quality"]) for a in contact_attrs] == hides
+    assert any(hides)

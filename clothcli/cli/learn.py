@@ -222,6 +222,10 @@ def _prediction_table(pred, title: str | None = None) -> Table:
     notes = []
     if pred.contact is not None:
         notes.append(f"contact: {'yes' if pred.contact else 'NO'} (max-contact frame {pred.max_contact_index})")
+    if pred.grip_quality is not None:
+        notes.append(f"P(good data) {pred.grip_quality:.2f}")
+    if pred.gel_deposit:
+        notes.append(f"gel check: {pred.gel_deposit:.0%} of the gel darker than usual (a deposit? clean the gel)")
     if pred.confident is not None:
         notes.append("confident" if pred.confident else "not confident: re-try (washing method < 0.75)")
     table.caption = "; ".join(notes)

@@ -8,8 +8,10 @@ relief is weak in contrast for its sharpness, a bare part of the pad shortens th
 its centre), which a linear model on global statistics reads the same way on any garment. Three more numbers
 come from the contact verdict's touched share per frame (how much of the pad the cloth finally covers, when
 the press peaked in the closure, and whether it was still spreading there): a partial or light grip covers
-less of the pad, and a creeping fold is still spreading when the gripper stops; with them the judge reaches
-0.77 on unseen garments (README, "Grip judge"). It is fitted when the tactile network is trained with its
+less of the pad, and a creeping fold is still spreading when the gripper stops. One more comes from the gel
+check (`gel_check.py`): how much of the no-contact background is darker than the same gel's usual one, which is
+where a deposit on the gel shows (the network's input cancels it). README, "Grip judge", gives what each adds
+on unseen garments. It is fitted when the tactile network is trained with its
 grip-quality head (good: valid iterations; poor: contact, yet the review said invalid), stored in the model
 file, and read by `infer` and `explore` in place of the head.
 
@@ -23,13 +25,15 @@ from typing import Any
 import cv2
 import numpy as np
 
+from clothcli.learn.gel_check import deposit_share
 from clothcli.learn.preprocess import TACTILE_SCALE
 
 STATS = ("mean_r", "mean_g", "mean_b", "std_r", "std_g", "std_b", "abs_mean", "area_30", "area_60",
          "centroid_row", "extent_rows", "extent_cols", "gradient")
 L2 = 1.0  # ridge penalty on the standardised coefficients (a prior, not fitted to a figure)
 DYNAMICS = ("contact_peak", "peak_time", "contact_rise")
-FEATURES = STATS + DYNAMICS  # the order of `judge_features`; a judge stores the names it was fitted on
+CHECKS = ("gel_deposit",)
+FEATURES = STATS + DYNAMICS + CHECKS  # the order of `judge_features`; a judge stores the names it was fitted on
 RISE_FRAMES = 3  # "still spreading": the touched share gained over this many frames up to the peak
 MIN_PER_CLASS = 5  # fewer poor (or good) reviewed grips than this: no judge, the head stands
 _NEWTON_STEPS = 50
@@ -70,19 +74,33 @@ def contact_dynamics(frame_scores: np.ndarray, index: int) -> list[float]:
             float(scores[index] - scores[max(index - RISE_FRAMES, 0)])]
 
 
-def judge_features(x: np.ndarray, frame_scores: np.ndarray, index: int) -> np.ndarray:
-    """FEATURES of one touch: `grip_stats` of the network's input at the max-contact frame, then its dynamics."""
-    return np.array([*grip_stats(x), *contact_dynamics(frame_scores, index)], np.float64)
+def judge_features(x: np.ndarray, frame_scores: np.ndarray, index: int, deposit: float | None = None) -> np.ndarray:
+    """FEATURES of one touch: `grip_stats` of the network's input at the max-contact frame, its dynamics, and
+    the gel check's `deposit` share (None: unknown, NaN here, read as the training average)."""
+    check = np.nan if deposit is None else float(deposit)
+    return np.array([*grip_stats(x), *contact_dynamics(frame_scores, index), check], np.float64)
+
+
+def gel_deposit(judge: dict[str, Any] | None, background: np.ndarray, sensor_id: str | None) -> float | None:
+    """The gel check of one background against the reference the judge holds for that sensor (None: no
+    reference, e.g. a gel the model never saw, or a judge fitted before the check)."""
+    references = (judge or {}).get("gel_references") or {}
+    reference = references.get(str(sensor_id)) if sensor_id is not None else None
+    return deposit_share(background, None if reference is None else np.asarray(reference))
 
 
 def fit_judge(features: np.ndarray, good: np.ndarray, names: tuple[str, ...] = FEATURES) -> dict[str, Any] | None:
     """Ridge logistic regression (Newton's method) of `good` on standardised `features` (columns `names`); None
     when either class has fewer than MIN_PER_CLASS examples. Returned as plain lists, for the model file."""
-    x, y = np.asarray(features, np.float64), np.asarray(good, np.float64)
+    x, y = np.array(features, np.float64), np.asarray(good, np.float64)
     if x.ndim != 2 or x.shape[1] != len(names):
         raise ValueError(f"features have {x.shape[-1] if x.ndim else 0} columns, names {len(names)}")
     if len(x) == 0 or min(int(y.sum()), int(len(y) - y.sum())) < MIN_PER_CLASS:
         return None
+    unknown = np.isnan(x)  # a check that could not be made reads as the column's average (no evidence)
+    if unknown.any():
+        known_mean = np.array([col[~np.isnan(col)].mean() if (~np.isnan(col)).any() else 0.0 for col in x.T])
+        x[unknown] = np.broadcast_to(known_mean, x.shape)[unknown]
     mean, std = x.mean(axis=0), x.std(axis=0) + 1e-9
     z = np.hstack([(x - mean) / std, np.ones((len(x), 1))])
     coef = np.zeros(z.shape[1])
@@ -104,5 +122,5 @@ def p_good(judge: dict[str, Any], features: np.ndarray) -> np.ndarray:
     fitted on, so one fitted before DYNAMICS existed (its "stats" are STATS) reads the image statistics only."""
     columns = [FEATURES.index(name) for name in judge["stats"]]
     chosen = np.asarray(features, np.float64)[..., columns]
-    z = (chosen - np.asarray(judge["mean"])) / np.asarray(judge["std"])
+    z = np.nan_to_num((chosen - np.asarray(judge["mean"])) / np.asarray(judge["std"]), nan=0.0)  # unknown: average
     return 1.0 / (1.0 + np.exp(-(z @ np.asarray(judge["coef"]) + float(judge["bias"]))))

@@ -21,14 +21,14 @@ import torch
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.calibration import discounted, given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.grip_judge import judge_features, p_good
+from clothcli.learn.grip_judge import gel_deposit, judge_features, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.options import GRIP_CLASSES
 from clothcli.learn.preprocess import depth_input, resize_to, tactile_input
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
-from clothcli.store.recording import RawChunks, iteration_filename, open_iteration, stored_contact
+from clothcli.store.recording import RawChunks, attr_text, iteration_filename, open_iteration, stored_contact
 from clothcli.store.video import decode_video_rgb, read_image_rgb
 
 CONFIDENCE_PROPERTY = "washing_method"
@@ -68,6 +68,7 @@ class Prediction:
     n_frames: int = 0
     combined_from: int = 0
     grip_quality: float | None = None  # P(the touch gave good data), a model with the grip-quality head only
+    gel_deposit: float | None = None  # the gel check: share of the background darker than the gel's usual one
     confident: bool | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
@@ -126,9 +127,10 @@ def _forward(model: LoadedModel, x: np.ndarray) -> dict[str, np.ndarray]:
     return {k: torch.softmax(v.float() / float(model.temperatures.get(k, 1.0)), 1).numpy() for k, v in out.items()}
 
 
-def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarray, source: str = "frames"
-                   ) -> Prediction:
-    """A GelSight video (T, H, W, 3) uint8 and its no-contact background → the tactile prediction."""
+def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarray, source: str = "frames",
+                   sensor_id: str | None = None) -> Prediction:
+    """A GelSight video (T, H, W, 3) uint8 and its no-contact background → the tactile prediction; `sensor_id`
+    (the gel's) lets the grip judge check the background against that gel's usual one."""
     if model.network == "depth":
         raise ModelError(f"{model.path} is a depth (grip-success) model; tactile prediction needs a tactile "
                          "or video model")
@@ -140,7 +142,7 @@ def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarra
                              f"{frames.shape[1:3]}; they must come from the same sensor")
     verdict = judge_contact(frames, background)
     return _predict_chosen(model, frames.__getitem__, background, source, verdict.contact,
-                           max(verdict.max_contact_index, 0), verdict.frame_scores)
+                           max(verdict.max_contact_index, 0), verdict.frame_scores, sensor_id)
 
 
 def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, background: np.ndarray) -> np.ndarray:
@@ -156,16 +158,20 @@ def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, back
 
 
 def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source: str, contact: bool, index: int,
-                    frame_scores: np.ndarray) -> Prediction:
-    """The network on the frames it reads (the max-contact frame, or the 9 of the video network); `frame_scores`:
-    the contact verdict's touched share per frame (the grip judge reads it)."""
+                    frame_scores: np.ndarray, sensor_id: str | None = None) -> Prediction:
+    """The network on the frames it reads (the max-contact frame, or the 9 of the video network); the grip judge
+    reads `frame_scores` (the contact verdict's touched share per frame) and checks the background against the
+    reference it holds for `sensor_id`."""
     n_frames = len(frame_scores)
     x = _network_input(model, frame_at, index, n_frames, background)
     probs = {k: v[0] for k, v in _forward(model, x).items()}
     if model.grip_judge is not None and GRIP_HEAD in probs:  # the max-contact frame: the video's last
-        features = judge_features(x[0, -1] if x.ndim == 5 else x[0], frame_scores, index)
+        deposit = gel_deposit(model.grip_judge, background, sensor_id)
+        features = judge_features(x[0, -1] if x.ndim == 5 else x[0], frame_scores, index, deposit)
         good = float(p_good(model.grip_judge, features))
         probs[GRIP_HEAD] = np.array([1.0 - good, good])
+        return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames,
+                              gel_deposit=deposit)
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
 
 
@@ -175,9 +181,9 @@ def predict_record(model: LoadedModel, rec, source: str) -> Prediction:
     stale = (rec.verdict_version != VERDICT_VERSION or rec.frame_scores is None or rec.max_contact_index < 0
              or rec.n_frames == 0)
     if stale or model.network == "depth":  # (a depth model: predict_frames says so in one line)
-        return predict_frames(model, rec.frames_rgb, rec.background_rgb, source)
+        return predict_frames(model, rec.frames_rgb, rec.background_rgb, source, rec.sensor_id)
     return _predict_chosen(model, rec.frames_rgb.__getitem__, rec.background_rgb, source, bool(rec.contact),
-                           rec.max_contact_index, np.asarray(rec.frame_scores))
+                           rec.max_contact_index, np.asarray(rec.frame_scores), rec.sensor_id)
 
 
 def score_patches(model: LoadedModel, patches: list[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -197,8 +203,10 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
             p = float(score_patches(model, [h5["depth/patch_m"][()]])[0])
             return _to_prediction(model, {DEPTH_HEAD: np.array([1 - p, p])}, str(path))
         stored = stored_contact(h5)
+        sensor_id = attr_text(h5["gelsight"].attrs["sensor_id"]) if "sensor_id" in h5["gelsight"].attrs else None
         if stored.verdict_version != VERDICT_VERSION or stored.max_contact_index < 0:
-            return predict_frames(model, h5["gelsight/frames"][()], h5["gelsight/background"][()], str(path))
+            return predict_frames(model, h5["gelsight/frames"][()], h5["gelsight/background"][()], str(path),
+                                  sensor_id)
         # the recording carries the current verdict's per-frame measure: read only the frames the network uses
         if stored.n_frames <= 0:
             raise RecordingError(f"{path}: no GelSight frames to predict from")
@@ -207,7 +215,8 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         scratch = np.empty(raw.scratch_bytes, np.uint8)
         background = resize_to(raw.background(scratch), model.input_hw)
         return _predict_chosen(model, lambda i: raw.frame(i, scratch), background, str(path),
-                               bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.frame_scores)
+                               bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.frame_scores,
+                               sensor_id)
     except (KeyError, OSError) as exc:
         raise RecordingError(f"{path}: damaged recording ({exc})") from None
     finally:

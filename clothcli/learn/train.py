@@ -50,6 +50,7 @@ from clothcli.learn.datasets import (
     make_loader,
     prepare_samples,
 )
+from clothcli.learn.gel_check import deposit_share, reference_backgrounds
 from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, judge_features
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
@@ -59,7 +60,7 @@ from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
 from clothcli.store import durable
 from clothcli.store.catalog import Catalog, folder_writable, utc_now
-from clothcli.store.recording import open_iteration
+from clothcli.store.recording import attr_text, open_iteration
 
 METRICS_FILE = "metrics.csv"
 SPLIT_FILE = "split.json"
@@ -369,18 +370,28 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
 
 def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, input_hw) -> dict[str, Any] | None:
     """The grip judge (learn/grip_judge.py) on the training split's inputs as the network sees them, without
-    augmentation, and their contact measure: the reviewed valid iterations against the poor grips (the
+    augmentation, their contact measure and the gel check against each sensor's reference background (made
+    from these iterations, stored with the judge): the reviewed valid iterations against the poor grips (the
     grip-quality head's targets)."""
     if not samples:
         return None
     inputs = make_dataset(network, root, samples, cache, input_hw, False, 0)
-    features = []
-    for i, sample in enumerate(samples):
-        x = inputs[i][0].numpy()
+    measures, backgrounds = [], []
+    for sample in samples:
         with open_iteration(root / sample.path) as h5:
-            scores, index = contact_measure_of(h5)
-        features.append(judge_features(x[-1] if x.ndim == 4 else x, scores, index))  # video: its last frame
-    return fit_judge(np.array(features), np.array([s.targets[-1] == 1 for s in samples]))
+            measures.append(contact_measure_of(h5))
+            backgrounds.append((attr_text(h5["gelsight"].attrs["sensor_id"]), h5["gelsight/background"][()]))
+    references = reference_backgrounds(backgrounds, input_hw)
+    features = []
+    for i, ((scores, index), (sensor_id, background)) in enumerate(zip(measures, backgrounds, strict=True)):
+        x = inputs[i][0].numpy()
+        deposit = deposit_share(background, references.get(sensor_id))
+        features.append(judge_features(x[-1] if x.ndim == 4 else x, scores, index, deposit))  # video: its last frame
+    judge = fit_judge(np.array(features), np.array([s.targets[-1] == 1 for s in samples]))
+    if judge is not None:
+        judge["gel_references"] = {sensor: torch.from_numpy(ref) for sensor, ref in references.items()}
+    return judge
+
 
 
 @dataclass

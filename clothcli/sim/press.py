@@ -9,7 +9,8 @@ and are flattened as the press deepens. Everything here is geometry: no label en
 
 A poor grip is drawn as the real sensor would show it: cloth on part of the pad only (partial coverage), a
 hem or seam's ridge that takes the press (the texture shows along it only), a creeping fold whose relief is
-smeared along its slide, and a smudge on the gel (a deposit that fills the relief and presses as a blob).
+smeared along its slide, and a smudge on the gel (a deposit that fills the relief, presses as a blob and dulls
+what the gel shows under it; `Smudge`).
 A light grip needs nothing here: the gel simply gets a small share of the force (see world.py).
 """
 
@@ -22,7 +23,7 @@ import cv2
 import numpy as np
 
 from clothcli.sim.garments import Garment
-from clothcli.sim.physics import GripOutcome
+from clothcli.sim.physics import PARTIAL_BELOW, GripOutcome
 from clothcli.sim.texture import surface_relief
 
 PAD_BOTTOM_MM = 1.0  # the image's lower edge above the fingertips
@@ -32,13 +33,43 @@ NO_CLOTH = -10.0
 SEAM_SIGMA_MM = 1.5  # half width of a seam's ridge under the gel
 
 
+SMUDGE_HIDES_SHARE = 1.0 - PARTIAL_BELOW  # a smudge over this share of the contact makes a grip poor, as bare pad does
+
+
 @dataclass(frozen=True)
 class Smudge:
-    """A deposit on the gel (dust, skin oil, a worn patch): where it sits, how big, how thick."""
+    """A deposit on the gel (dust, skin oil, a worn patch of the coating): where it sits, how big, how thick, and
+    how much of the LEDs' light it takes from what the gel reflects under it.
+
+    Why the opacity: a deposit sits on the reflective coating, so the camera sees the gel there through it in
+    every frame, the no-contact background included; subtracting the background leaves the press's change
+    dulled by the same factor. Under a smudge the imprint is faint and, the relief being filled, smooth.
+    """
 
     centre_rc: tuple[float, float]  # (row, col) as fractions of the image
     radius_mm: float
     thickness_mm: float
+    opacity: float = 0.0  # share of the light lost at the deposit's centre (0: clear, 1: opaque)
+
+    def cover(self, shape: tuple[int, int], mm_per_px: float) -> np.ndarray:
+        """(h, w) float32 in 0..1: how much of each pixel the deposit covers (flat-topped, soft-edged)."""
+        h, w = shape
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r_px = self.radius_mm / mm_per_px
+        d2 = ((yy - self.centre_rc[0] * h) ** 2 + (xx - self.centre_rc[1] * w) ** 2) / (r_px * r_px)
+        return np.exp(-0.5 * d2 ** 2).astype(np.float32)
+
+    def reflectance(self, shape: tuple[int, int], mm_per_px: float) -> np.ndarray:
+        """(h, w, 3) float32: the share of the gel's light that reaches the camera through the deposit."""
+        return np.repeat((1.0 - self.opacity * self.cover(shape, mm_per_px))[..., None], 3, axis=2)
+
+    def hidden_share(self, contact: np.ndarray, mm_per_px: float) -> float:
+        """The share of `contact` (h, w bool: where the cloth presses the gel) that the deposit covers."""
+        touched = int(np.count_nonzero(contact))
+        if touched == 0:
+            return 0.0
+        under = self.cover(contact.shape, mm_per_px) > 0.5
+        return float(np.count_nonzero(under & contact) / touched)
 
 
 def press_depth_mm(force_n: float) -> float:
@@ -126,10 +157,6 @@ def smear(field: np.ndarray, length_px: float, direction_rc: tuple[float, float]
 def apply_smudge(smudge: Smudge, relief: np.ndarray, static: np.ndarray, mm_per_px: float
                  ) -> tuple[np.ndarray, np.ndarray]:
     """The deposit fills the fabric's relief under it and presses into the gel as a smooth blob."""
-    h, w = relief.shape
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    r_px = smudge.radius_mm / mm_per_px
-    d2 = ((yy - smudge.centre_rc[0] * h) ** 2 + (xx - smudge.centre_rc[1] * w) ** 2) / (r_px * r_px)
-    blob = np.exp(-0.5 * d2 ** 2).astype(np.float32)  # flat-topped
+    blob = smudge.cover(relief.shape, mm_per_px)
     on_cloth = static > NO_CLOTH / 2
     return relief * (1.0 - blob), np.where(on_cloth, static + smudge.thickness_mm * blob, static)

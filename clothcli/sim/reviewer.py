@@ -27,7 +27,7 @@ import numpy as np
 
 from clothcli.errors import ClothError
 from clothcli.store.catalog import Catalog, IterationRow
-from clothcli.store.recording import open_iteration
+from clothcli.store.recording import attr_text, open_iteration
 
 SOURCE_SIM = "sim"  # review source of the simulated reviewer (a person's is 'person', accept-auto's 'auto')
 AUTHOR = "sim-reviewer"
@@ -59,9 +59,7 @@ def grip_quality(path: Path) -> str | None:
     """The simulator's record of the grip ('good' or its poor causes, '' for a miss); None: not simulated."""
     with open_iteration(path) as h5:
         value = h5.attrs.get("x_sim_grip_quality")
-    if value is None:
-        return None
-    return value.decode() if isinstance(value, bytes) else str(value)
+    return None if value is None else attr_text(value)
 
 
 def judge(contact: bool, quality: str | None, u: float, miss_rate: float = MISS_RATE,

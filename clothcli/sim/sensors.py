@@ -149,22 +149,26 @@ class SimSensor:
         offset = 3 * int(rng.integers(NOISE_SHIFTS))
         return self.noise_pool[offset:offset + h * w * 3].reshape(h, w, 3)
 
-    def blank(self, rng: np.random.Generator) -> np.ndarray:
-        return cv2.add(self.blank_rgb, self._noise(rng), dtype=cv2.CV_8U)
+    def blank(self, rng: np.random.Generator, reflectance: np.ndarray | None = None) -> np.ndarray:
+        """The no-contact frame; seen through a deposit on the gel where `reflectance` (h, w, 3) is given."""
+        base = self.blank_rgb if reflectance is None else self.blank_rgb * reflectance
+        return cv2.add(base, self._noise(rng), dtype=cv2.CV_8U)
 
     def render(self, indentation_mm: np.ndarray, shear_dir: tuple[float, float], shear_mm: float,
-               rng: np.random.Generator) -> np.ndarray:
-        """background + gain × optical change, darkened by the (moved) markers, plus noise → uint8 RGB."""
+               rng: np.random.Generator, reflectance: np.ndarray | None = None) -> np.ndarray:
+        """background + gain × optical change, darkened by the (moved) markers and by any deposit on the gel
+        (`reflectance`, `press.Smudge`), plus noise → uint8 RGB."""
         if not indentation_mm.any():
-            return self.blank(rng)
+            return self.blank(rng, reflectance)
         optics = self.optics
         indentation_mm = indentation_mm.astype(np.float32, copy=False)
         surface = optics.gel_surface(indentation_mm)
         r0, r1 = optics.active_rows(surface)
         noise = self._noise(rng)
         frame = np.empty((optics.height, optics.width, 3), np.uint8)
-        cv2.add(self.blank_rgb[:r0], noise[:r0], dst=frame[:r0], dtype=cv2.CV_8U)
-        cv2.add(self.blank_rgb[r1:], noise[r1:], dst=frame[r1:], dtype=cv2.CV_8U)
+        base = self.blank_rgb if reflectance is None else self.blank_rgb * reflectance
+        cv2.add(base[:r0], noise[:r0], dst=frame[:r0], dtype=cv2.CV_8U)
+        cv2.add(base[r1:], noise[r1:], dst=frame[r1:], dtype=cv2.CV_8U)
         if r1 > r0:
             scratch = optics._scratch()
             packed = optics.packed_change(surface, (r0, r1), self.table)
@@ -176,5 +180,7 @@ class SimSensor:
                 contact = optics.in_contact(indentation_mm[r0:r1], surface[r0:r1])
                 optics.add_contact_change(lit, contact, r0, self.contact_rgb)
             self._stamp_markers(lit, self.marker_positions(surface, shear_dir, shear_mm), r0)
+            if reflectance is not None:
+                np.multiply(lit, reflectance[r0:r1], out=lit)
             cv2.add(lit, noise[r0:r1], dst=frame[r0:r1], dtype=cv2.CV_8U)
         return frame

@@ -25,7 +25,7 @@ from clothcli.sim.faults import FaultPlan, draw_faults, fault_probabilities
 from clothcli.sim.garments import Garment, generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.physics import Closure, decide_grip
-from clothcli.sim.press import PressGeometry, Smudge, build_press
+from clothcli.sim.press import SMUDGE_HIDES_SHARE, PressGeometry, Smudge, build_press
 from clothcli.sim.readout import GraspReadout, frame_period_s, readout_spec, session_gain
 from clothcli.sim.rig_config import SimDepthConfig, SimTactileConfig, sim_device_config
 from clothcli.sim.scene import Scene, build_scene
@@ -37,6 +37,10 @@ STREAM_SCENE, STREAM_GRIP, STREAM_PRESS, STREAM_TACTILE, STREAM_DEPTH, STREAM_FA
 STREAM_DRIFT = 8
 STREAM_READOUT, STREAM_GEL = 10, 11
 GEL_SMUDGE_PROBABILITY = 0.08  # default share of iterations with a deposit on the gel (`sim.gel_smudge_probability`)
+# a deposit from a speck of dust to a fingertip's skin oil (a print is 8-12 mm across), letting 20-70 % of the light
+# through at its centre: assumptions (no datasheet gives them), not tuned to a figure
+SMUDGE_RADIUS_MM = (2.0, 6.0)
+SMUDGE_OPACITY = (0.3, 0.8)
 
 
 class World:
@@ -108,7 +112,10 @@ class World:
         self.smudge: Smudge | None = None
         if gel.random() < self.smudge_probability:
             self.smudge = Smudge((float(gel.uniform(0.2, 0.9)), float(gel.uniform(0.15, 0.85))),
-                                 float(gel.uniform(1.5, 4.0)), float(gel.uniform(0.05, 0.2)))
+                                 float(gel.uniform(*SMUDGE_RADIUS_MM)), float(gel.uniform(0.05, 0.2)),
+                                 float(gel.uniform(*SMUDGE_OPACITY)))
+        self._reflectance: np.ndarray | None = None
+        self.smudge_hidden_share = 0.0  # of the contact at the closure's full force (set when the press is made)
 
     @property
     def scene(self) -> Scene:
@@ -126,6 +133,16 @@ class World:
     @property
     def sensor_id(self) -> str:
         return sim_sensor_id(self.sensor_model, self.sensor_index)
+
+    @property
+    def gel_reflectance(self) -> np.ndarray | None:
+        """What a deposit on the gel lets through, per pixel of the tactile frame (None: a clean gel)."""
+        if self.smudge is None:
+            return None
+        if self._reflectance is None:
+            optics = self.sensor.optics
+            self._reflectance = self.smudge.reflectance((optics.height, optics.width), optics.mm_per_px)
+        return self._reflectance
 
     @property
     def depth_renderer(self) -> DepthRenderer:
@@ -153,6 +170,7 @@ class World:
                                approach_speed_mm_s=self.approach_speed_mm_s, approach_margin_mm=margin)
         self.grasp_readout = GraspReadout.draw(spec, self.force_gain, rng)
         self._press = None
+        self.smudge_hidden_share = 0.0
         self.closure_frames = 0
 
     def gripper_reading(self) -> GripperReading:
@@ -192,7 +210,7 @@ class World:
     def render_tactile(self) -> np.ndarray:
         """The frame now; during a closure with the iteration's drift on it (the background came before)."""
         if self.closure is None:
-            return self.sensor.blank(self.tactile_rng)
+            return self.sensor.blank(self.tactile_rng, self.gel_reflectance)
         frame = self._render_closure()
         if self.drift is None:
             return frame
@@ -201,19 +219,23 @@ class World:
         return self._frame_drift.apply(frame)
 
     def _render_closure(self) -> np.ndarray:
-        sensor = self.sensor
+        sensor, reflectance = self.sensor, self.gel_reflectance
         if self.closure.outcome.kind == "miss":
-            return sensor.blank(self.tactile_rng)
+            return sensor.blank(self.tactile_rng, reflectance)
         _, force, _, _ = self.closure.state_at(self.clock_s)
         if force <= 0.0:
-            return sensor.blank(self.tactile_rng)
+            return sensor.blank(self.tactile_rng, reflectance)
+        share = self.closure.outcome.gel_force_share  # the rest goes through the fingertips' edge
         if self._press is None:
             self._press = build_press(self.garment, self.closure.outcome, sensor.optics.dome_mm,
                                       sensor.optics.mm_per_px, self.press_rng, self.smudge)
+            if self.smudge is not None:
+                full_contact = self._press.indentation(self.closure.force_limit_n * share) > 0.0
+                self.smudge_hidden_share = self.smudge.hidden_share(full_contact, sensor.optics.mm_per_px)
         press = self._press
-        gel_force = force * self.closure.outcome.gel_force_share  # the rest goes through the fingertips' edge
+        gel_force = force * share
         shear_mm = press.shear_gain_mm * gel_force / max(self.closure.force_limit_n, 1e-6)
-        return sensor.render(press.indentation(gel_force), press.shear_dir, shear_mm, self.tactile_rng)
+        return sensor.render(press.indentation(gel_force), press.shear_dir, shear_mm, self.tactile_rng, reflectance)
 
     def ground_truth(self) -> dict[str, object]:
         """What the current iteration's grip really was (stored as `x_sim_*` attributes; never learned from)."""
@@ -223,7 +245,9 @@ class World:
             return out
         o = closure.outcome
         quality = o.quality
-        if quality and self.smudge is not None:
+        if self.smudge is not None:
+            out["sim_smudge_hidden_share"] = round(self.smudge_hidden_share, 4)
+        if quality and self.smudge is not None and self.smudge_hidden_share >= SMUDGE_HIDES_SHARE:
             quality = "smudge" if quality == "good" else quality + "+smudge"
         out.update({"sim_grip": o.kind, "sim_grip_quality": quality, "sim_coverage": round(o.coverage, 4),
                     "sim_seam": o.seam is not None, "sim_gel_force_share": round(o.gel_force_share, 4),

@@ -518,7 +518,8 @@ def _checksum_only(ds: h5py.h5d.DatasetID) -> bool:
     return plist.get_nfilters() == 1 and plist.get_filter(0)[0] == h5py.h5z.FILTER_FLETCHER32
 
 
-def _str(value: Any) -> str:
+def attr_text(value: Any) -> str:
+    """An HDF5 string attribute as text (h5py gives bytes or str, by how it was written)."""
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
@@ -531,10 +532,10 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
     contact = stored_contact(h5)
     return IterationRecord(
         garment_id=int(a["garment_id"]),
-        session_id=_str(a["session_id"]),
+        session_id=attr_text(a["session_id"]),
         iteration_index=int(a["iteration_index"]),
-        rig_name=_str(a["rig_name"]),
-        sensor_id=_str(gs.attrs["sensor_id"]),
+        rig_name=attr_text(a["rig_name"]),
+        sensor_id=attr_text(gs.attrs["sensor_id"]),
         frames_rgb=frames_rgb,
         frame_time_s=gs["time_s"][()],
         gripper_width_mm=h5["gripper/width_mm"][()],
@@ -548,15 +549,15 @@ def _read_from(h5: h5py.File, frames: bool) -> IterationRecord:
         camera_T_cam_to_world=h5["camera/T_cam_to_world"][()],
         contact=bool(h5["verdict"].attrs["contact"]),
         contact_score=float(h5["verdict"].attrs["contact_score"]),
-        outcome=_str(a["outcome"]),
-        started_at=_str(a["started_at"]),
-        finished_at=_str(a["finished_at"]),
+        outcome=attr_text(a["outcome"]),
+        started_at=attr_text(a["started_at"]),
+        finished_at=attr_text(a["finished_at"]),
         fps=float(gs.attrs.get("fps", 30.0)),
-        fault_reason=_str(a.get("fault_reason", "")),
+        fault_reason=attr_text(a.get("fault_reason", "")),
         candidates_m=dp["candidates_m"][()] if "candidates_m" in dp else None,
         depth_image_m=dp["image_m"][()] if "image_m" in dp else None,
         descent_z_m=float(h5["grip"].attrs.get("descent_z_m", float("nan"))),
-        clothcli_version=_str(a.get("clothcli_version", "")),
+        clothcli_version=attr_text(a.get("clothcli_version", "")),
         attrs=extra,
         frame_scores=contact.frame_scores,
         verdict_version=contact.verdict_version,
