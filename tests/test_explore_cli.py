@@ -11,6 +11,7 @@ import pytest
 from clothcli.cli.app import run
 from clothcli.collect.procedure import PerceptionSettings, perceive
 from clothcli.learn.checkpoint import load_checkpoint
+from clothcli.learn.grip_judge import gel_deposit
 from clothcli.learn.infer import load_model, score_patches
 from clothcli.perception.patch import crop_patch
 from clothcli.rig.config import load_rig
@@ -101,11 +102,15 @@ def test_the_good_data_rule_reads_p_good(store, capsys):
     doc = _explore_json(store, capsys, "--garment", "2", "--threshold", "1.0", "--max-trials", "2", "--seed", "5",
                         "--stop-on", "good-data")
     assert doc["stop_on"] == "good-data"
+    judge = load_model(store.tactile).grip_judge
     for rec, logged in zip(_records(store, doc["session_id"]), doc["trial_log"], strict=True):
         assert rec.attrs["explore_stop_rule"] == "good-data"
         if logged["confidence"] is not None:
             assert logged["confidence"] == pytest.approx(logged["p_good_data"])
             assert rec.attrs["explore_confidence"] == pytest.approx(logged["p_good_data"])
+            # the gel check the judge made: the trial's background against its gel's reference (None here: this
+            # tiny store has under MIN_BACKGROUNDS iterations per gel; test_learn_grip_judge checks a known gel)
+            assert logged["gel_deposit"] == gel_deposit(judge, rec.background_rgb, rec.sensor_id)
 
 
 def test_a_model_without_the_grip_head_stops_on_the_washing_method(store, tmp_path, capsys):

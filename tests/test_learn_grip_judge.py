@@ -210,3 +210,25 @@ def test_infer_says_when_the_gel_check_finds_a_deposit(reviewed, tmp_path, capsy
     out = " ".join(capsys.readouterr().out.split())
     assert out.count("P(good data)") == 2 and out.count("gel check:") == 1
     assert "of the gel darker than usual" in out
+
+
+def test_a_trial_in_memory_is_checked_against_its_own_gel(reviewed, tmp_path):
+    """`explore` predicts from the record it just made (`predict_record`): the check reads the record's sensor id,
+    on the record's stored verdict and when the frames must be judged again."""
+    from clothcli.learn.infer import predict_frames, predict_record
+    from clothcli.store.recording import read_iteration
+
+    model = load_model(_image_model(reviewed, tmp_path))
+    path, _ = _contact_features(reviewed, model)
+    rec = read_iteration(path)
+    model.grip_judge["gel_references"] = reference_backgrounds([(rec.sensor_id, rec.background_rgb)] * 5,
+                                                               model.input_hw)
+    clean = predict_record(model, rec, "trial 1")
+    assert clean.gel_deposit == 0.0
+    darker = rec.background_rgb.copy()
+    darker[: darker.shape[0] // 2] //= 2
+    rec.background_rgb = darker
+    smudged = predict_record(model, rec, "trial 1")
+    assert smudged.gel_deposit == pytest.approx(0.5, abs=0.05) and smudged.grip_quality != clean.grip_quality
+    assert predict_frames(model, rec.frames_rgb, darker, "video", rec.sensor_id).gel_deposit == smudged.gel_deposit
+    assert predict_frames(model, rec.frames_rgb, darker, "video").gel_deposit is None  # no sensor id: no check

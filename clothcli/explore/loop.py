@@ -211,6 +211,7 @@ def exploration_dict(ex: Exploration, schema: Schema) -> dict[str, Any]:
         "trial_log": [{"trial": t.index + 1, "outcome": t.outcome, "contact": t.contact,
                        "depth_score": t.depth_score, "confident": t.confident, "confidence": t.confidence,
                        "p_good_data": None if t.prediction is None else t.prediction.grip_quality,
+                       "gel_deposit": None if t.prediction is None else t.prediction.gel_deposit,
                        "washing_method_probability": t.washing_probability, "fault_reason": t.fault_reason,
                        "sim_grip_quality": t.grip_quality}
                       for t in ex.trials],
