@@ -393,7 +393,6 @@ def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, inpu
     return judge
 
 
-
 @dataclass
 class _Step:
     """One optimisation step on a batch: device copies, autocast, loss, backward, clipped SGD step."""

@@ -31,8 +31,6 @@ MAX_PRESS_MM = 1.0  # elastomer indentation at 20 N
 FUZZ_FLATTEN_MM = 0.25  # fibres are pressed flat over this much press depth
 NO_CLOTH = -10.0
 SEAM_SIGMA_MM = 1.5  # half width of a seam's ridge under the gel
-
-
 SMUDGE_HIDES_SHARE = 1.0 - PARTIAL_BELOW  # a smudge over this share of the contact makes a grip poor, as bare pad does
 
 
