@@ -92,15 +92,15 @@ def gel_deposit(judge: dict[str, Any] | None, background: np.ndarray, sensor_id:
 def fit_judge(features: np.ndarray, good: np.ndarray, names: tuple[str, ...] = FEATURES) -> dict[str, Any] | None:
     """Ridge logistic regression (Newton's method) of `good` on standardised `features` (columns `names`); None
     when either class has fewer than MIN_PER_CLASS examples. Returned as plain lists, for the model file."""
-    x, y = np.array(features, np.float64), np.asarray(good, np.float64)
+    x, y = np.asarray(features, np.float64), np.asarray(good, np.float64)
     if x.ndim != 2 or x.shape[1] != len(names):
         raise ValueError(f"features have {x.shape[-1] if x.ndim else 0} columns, names {len(names)}")
     if len(x) == 0 or min(int(y.sum()), int(len(y) - y.sum())) < MIN_PER_CLASS:
         return None
     unknown = np.isnan(x)  # a check that could not be made reads as the column's average (no evidence)
     if unknown.any():
-        known_mean = np.array([col[~np.isnan(col)].mean() if (~np.isnan(col)).any() else 0.0 for col in x.T])
-        x[unknown] = np.broadcast_to(known_mean, x.shape)[unknown]
+        known_mean = np.where(unknown, 0.0, x).sum(axis=0) / np.maximum((~unknown).sum(axis=0), 1)
+        x = np.where(unknown, known_mean, x)
     mean, std = x.mean(axis=0), x.std(axis=0) + 1e-9
     z = np.hstack([(x - mean) / std, np.ones((len(x), 1))])
     coef = np.zeros(z.shape[1])

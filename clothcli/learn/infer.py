@@ -165,14 +165,14 @@ def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source
     n_frames = len(frame_scores)
     x = _network_input(model, frame_at, index, n_frames, background)
     probs = {k: v[0] for k, v in _forward(model, x).items()}
+    deposit = None
     if model.grip_judge is not None and GRIP_HEAD in probs:  # the max-contact frame: the video's last
         deposit = gel_deposit(model.grip_judge, background, sensor_id)
         features = judge_features(x[0, -1] if x.ndim == 5 else x[0], frame_scores, index, deposit)
         good = float(p_good(model.grip_judge, features))
         probs[GRIP_HEAD] = np.array([1.0 - good, good])
-        return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames,
-                              gel_deposit=deposit)
-    return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames)
+    return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames,
+                          gel_deposit=deposit)
 
 
 def predict_record(model: LoadedModel, rec, source: str) -> Prediction:
