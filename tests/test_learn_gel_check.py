@@ -63,3 +63,16 @@ def test_the_judge_checks_a_background_only_against_its_own_gels_reference(senso
     assert gel_deposit(judge, smudged, None) is None  # a video: no sensor id
     assert gel_deposit({"stats": []}, smudged, "gs-2") is None  # a judge fitted before the check
     assert gel_deposit(None, smudged, "gs-2") is None
+
+
+@pytest.mark.parametrize("sensor_name", ["gelsight", "gelsight_mini"])
+def test_a_real_gels_drift_between_two_captures_is_not_a_deposit(sensor_name):
+    """Real frames: each press of taxim's packs away from the ball (`far_field`) against the pack's real f0, the
+    sensor's own drift between two captures. The check must flag none of them (it assumes a stable background)."""
+    from clothcli.sim.taxim_packs import far_field, load_ball_presses
+
+    presses = load_ball_presses(sensor_name)
+    assert presses is not None, "taxim (a dependency) ships the packs"
+    reference = resize_to(presses.background_rgb, INPUT_HW)
+    shares = [deposit_share(far_field(presses, i), reference) for i in range(len(presses))]
+    assert len(shares) >= 24 and max(shares) == 0.0
