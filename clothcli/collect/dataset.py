@@ -43,11 +43,12 @@ PRESETS = {
 # Size and time of one simulated iteration, measured on the default rig: format 2 stores frames raw (3 bytes
 # per pixel, a checksum per chunk); ~0.63 MB per iteration is the rest (the deflated depth image, patch,
 # background). Frames per iteration: 26.6 on average, 9 to 60, over 36 iterations of `sim dataset --garments 6
-# --iterations 6 --seed 3` (slipped grips record the longest closures); the paper's rig records 10-25; the full
-# benchmark of `## Learning` averaged 11.9. Disk estimates err high: they guard the disk. Time, on one core of
-# this project's 2-core machine, quiet: each garment's session (scene, cameras) then each iteration, fitted to
-# `--garments 24 --iterations 3 -j 1` at 160x120, 320x240 and 640x480 (31.8, 32.4, 41.3 s) and the benchmark's
-# 153 x 12 at 320x240 on 2 workers (238 s); the constants before (0.12 s + 0.2 us/px, no garment term) were 2x low.
+# --iterations 6 --seed 3` (slipped grips record the longest closures); the paper's rig records 10-25; the
+# benchmark of `## Learning` (the full preset at 320x240) averaged 12.1. Disk estimates err high: they guard the
+# disk. Time, on one core of this project's 2-core machine, quiet: each garment's session (scene, cameras) then
+# each iteration, fitted to `--garments 24 --iterations 3 -j 1` at 160x120, 320x240 and 640x480 (31.8, 32.4,
+# 41.3 s) and 153 x 12 at 320x240 on 2 workers (238 s; the full preset there: 635 s, estimated 12 min); the
+# constants before (0.12 s + 0.2 us/px, no garment term) were 2x low.
 FRAMES_PER_ITERATION = 30
 FRAME_BYTES_PER_PIXEL = 3.0
 ITERATION_OVERHEAD_BYTES = 0.63e6
