@@ -1,9 +1,16 @@
+import signal
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 import pytest  # noqa: E402 - after the path is set
+
+# A suite started as a background job (`cmd &` in a script, no job control) inherits SIGINT ignored, and so would
+# every clothcli process the tests start: their Ctrl-C tests would then hang or see the command run on. The tests
+# stand where a person presses Ctrl-C, so they run with Python's own handler (a child starts with the default).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

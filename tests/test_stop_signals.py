@@ -142,3 +142,10 @@ def test_a_signal_that_lands_where_python_ignores_exceptions_is_delivered_again(
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == f"stopped by {int(signal.SIGTERM)}", proc.stdout + proc.stderr
     assert time.monotonic() - started < 15  # during the 20 s sleep, not after it
+
+
+def test_a_command_the_suite_starts_can_be_interrupted_even_when_the_suite_was_started_in_the_background():
+    """conftest.py: a background job inherits SIGINT ignored; the Ctrl-C tests need their child to receive it."""
+    child = subprocess.run([sys.executable, "-c", "import signal; print(signal.getsignal(signal.SIGINT) == "
+                            "signal.default_int_handler)"], capture_output=True, text=True, check=True)
+    assert child.stdout.strip() == "True"
