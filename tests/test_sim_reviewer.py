@@ -39,9 +39,7 @@ def test_judge_is_a_person_with_a_miss_and_a_false_alarm_rate():
     assert abs(missed - reviewer.MISS_RATE) < 0.02 and abs(flagged - reviewer.FALSE_ALARM_RATE) < 0.015
 
 
-@pytest.fixture(scope="module")
-def store(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("simreview")
+def _simulated_store(base: Path) -> Path:
     rig = yaml.safe_load((ROOT / "hardware" / "sim.yaml").read_text())
     rig["sim"]["gel_smudge_probability"] = 0.5  # so that a short run surely holds poor grips as well as good ones
     (base / "rig.yaml").write_text(yaml.safe_dump(rig))
@@ -49,6 +47,11 @@ def store(tmp_path_factory) -> Path:
     assert run(["--data", str(data), "sim", "dataset", "--garments", "2", "--iterations", "10", "--tactile-size",
                 "80x60", "--seed", "4", "--jobs", "1", "--rig", str(base / "rig.yaml")]) == 0
     return data
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> Path:
+    return _simulated_store(tmp_path_factory.mktemp("simreview"))
 
 
 def _copy(store: Path, tmp_path: Path) -> Path:
@@ -94,6 +97,34 @@ def test_sim_review_marks_poor_grips_invalid_under_its_own_name_and_training_fol
     assert run(["--data", str(data), "sim", "review"]) == 0
     with Catalog.open(data) as catalog:
         assert all(len(catalog.review_history(r.id)) == 1 for r in catalog.iterations())
+
+
+def _verdicts(data: Path) -> dict[tuple[int, int], str]:
+    with Catalog.open(data) as catalog:
+        return {(r.garment_id, r.iteration_index): r.review_verdict for r in catalog.iterations()}
+
+
+def test_the_same_commands_give_the_same_review_in_another_store(store, tmp_path):
+    """The README's benchmark is `sim dataset` then `sim review`: a user who runs them gets the README's store
+    only if the reviewer's errors fall on the same recordings. A recording's folder names the time it was
+    collected, so the draws must follow what was collected (garment, session seed, iteration), not the path."""
+    again = _simulated_store(tmp_path)  # the same command into another folder, at another time
+    first = _copy(store, tmp_path)
+    with Catalog.open(first) as a, Catalog.open(again) as b:
+        assert {r.path for r in a.iterations()}.isdisjoint(r.path for r in b.iterations())
+    rates = ["--miss-rate", "0.5", "--false-alarm-rate", "0.5"]  # every contact is a coin toss: 2^-n by luck
+    for data in (first, again):
+        assert run(["--data", str(data), "sim", "review", *rates]) == 0
+    verdicts = _verdicts(first)
+    with Catalog.open(first) as catalog:
+        assert sum(r.contact for r in catalog.iterations()) >= 7  # so a path-keyed draw passes by luck < 1 %
+    assert verdicts == _verdicts(again) and len(verdicts) == 20
+    assert {"valid", "invalid"} <= set(verdicts.values())
+    # another reviewer seed is another person: other errors
+    (tmp_path / "other").mkdir()
+    other = _copy(store, tmp_path / "other")
+    assert run(["--data", str(other), "sim", "review", "--seed", "1", *rates]) == 0
+    assert _verdicts(other) != verdicts
 
 
 def test_sim_review_keeps_a_review_made_after_the_rows_were_read(store, tmp_path):

@@ -8,7 +8,8 @@ person looking at the frames would see: each poor-grip cause of the simulator is
 construction (`sim/press.py`: a bare part of the pad, a seam's ridge, a faint imprint, a smeared relief, a
 blob), and the simulator's record of that cause (`x_sim_grip_quality`) stands for what the person saw. Like a
 person it errs: it passes `MISS_RATE` of the poor grips as valid and marks `FALSE_ALARM_RATE` of the good
-ones invalid, each a seeded draw per iteration.
+ones invalid, each a seeded draw per recording (keyed on what was recorded, so the same commands give the
+same review in any store).
 
 Its verdicts are recorded with source `sim` and author `sim-reviewer`, never as a person's; a person's
 review (or any earlier one) is never overridden, and a person's later review wins as always. Nothing that
@@ -49,10 +50,19 @@ class ReviewTally:
     counts: Counter = field(default_factory=Counter)
 
 
-def _draw(seed: int, path: str) -> float:
-    """A uniform number fixed by (seed, recording): the same store reviewed twice gets the same verdicts."""
-    digest = hashlib.sha256(f"{seed}:{STREAM}:{path}".encode()).digest()
+def _draw(seed: int, recording: str) -> float:
+    """A uniform number fixed by (reviewer seed, what was recorded)."""
+    digest = hashlib.sha256(f"{seed}:{STREAM}:{recording}".encode()).digest()
     return float(np.random.default_rng(int.from_bytes(digest[:8], "little")).random())
+
+
+def recording_key(row: IterationRow, session_seed: int | None) -> str:
+    """What was recorded: the garment, the simulator's session seed and the iteration. Not the path, whose
+    session folder names the time it was collected: keyed on the path, the same `sim dataset` command gave
+    another store's reviewer other errors, so no one could rebuild the README's benchmark. A session without
+    a seed falls back to its id (unique, but then only that store reviews alike)."""
+    session = row.session_id if session_seed is None else f"seed {int(session_seed)}"
+    return f"g{row.garment_id}:{session}:i{row.iteration_index}"
 
 
 def grip_quality(path: Path) -> str | None:
@@ -85,6 +95,7 @@ def plan_reviews(catalog: Catalog, rows: list[IterationRow], seed: int = 0, miss
         if not 0.0 <= rate <= 1.0:
             raise ClothError(f"{name} must be between 0 and 1, got {rate}")
     tally = ReviewTally()
+    session_seeds: dict[str, int | None] = {}
     for row in rows:
         if row.review_verdict is not None:
             tally.counts["already reviewed"] += 1
@@ -98,7 +109,10 @@ def plan_reviews(catalog: Catalog, rows: list[IterationRow], seed: int = 0, miss
         if row.contact and quality is None:
             raise ClothError(f"{row.path}: no simulator record of the grip (x_sim_grip_quality); the simulated "
                              "reviewer reviews simulated recordings only")
-        verdict, note = judge(row.contact, quality, _draw(seed, row.path), miss_rate, false_alarm_rate)
+        if row.session_id not in session_seeds:
+            session_seeds[row.session_id] = (catalog.session(row.session_id) or {}).get("seed")
+        u = _draw(seed, recording_key(row, session_seeds[row.session_id]))
+        verdict, note = judge(row.contact, quality, u, miss_rate, false_alarm_rate)
         tally.verdicts[row.id], tally.notes[row.id] = verdict, note
         truth = "no contact" if not row.contact else ("good" if quality in ("", "good") else "poor")
         tally.counts[f"{truth} → {verdict}"] += 1
