@@ -11,7 +11,9 @@ the model file holds one). Printed: the AUROC of the washing confidence for good
 (the simulator's `x_sim_grip_quality`; never read by training), the same within each garment (mean over
 garments that have both), per poor cause, and the share of each kind that reaches the stop threshold; then
 the AUROC of P(good) (the good-data rule's confidence), and the share of each kind it stops on; and the AUROC of
-the undiscounted top probability (the paper's confidence). The offline twin of `explore --evaluate`'s last line,
+the undiscounted top probability (the paper's confidence); and what a poor grip costs: per grip kind (good, poor
+and each cause, no contact, whose iterations are predicted too) the share of the labelled properties the network
+gets right. The offline twin of `explore --evaluate`'s last line,
 without exploring (minutes instead of a quarter hour); its grips are the random collection grips, not the depth
 network's.
 """
@@ -31,6 +33,7 @@ from clothcli.learn.checkpoint import load_checkpoint, resolve_model_path
 from clothcli.learn.infer import CONFIDENCE_PROPERTY, CONFIDENCE_THRESHOLD, load_model, predict_iteration
 from clothcli.learn.options import GRIP_HEAD
 from clothcli.learn.splits import Split
+from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
 from clothcli.store.recording import open_iteration
 
@@ -41,20 +44,44 @@ def _quality(path: Path) -> str:
     return (value.decode() if isinstance(value, bytes) else str(value)) or "good"
 
 
+def _share_right(probs: dict[str, np.ndarray], labels: dict[str, int]) -> float | None:
+    """The share of the garment's labelled properties this prediction gets right."""
+    hits = [int(np.argmax(probs[k])) == int(v) for k, v in labels.items() if k in probs]
+    return float(np.mean(hits)) if hits else None
+
+
+def _accuracy_by_grip(kinds: list[tuple[str, float | None]]) -> dict[str, tuple[float, int]]:
+    """(grip kind, share right) per iteration → kind → (mean share right, iterations); a poor grip counts
+    under 'poor' and under each of its causes."""
+    groups: dict[str, list[float]] = {}
+    for kind, right in kinds:
+        if right is None:
+            continue
+        names = [kind] if kind in ("good", "no contact") else ["poor", *kind.split("+")]
+        for name in names:
+            groups.setdefault(name, []).append(right)
+    return {name: (float(np.mean(v)), len(v)) for name, v in sorted(groups.items())}
+
+
 def measure(root: Path, model_path: Path, which: str) -> dict:
     model = load_model(model_path)
     split = Split.from_dict(load_checkpoint(model_path)["split"])
     test = set(split.test_garments)
-    rows = []
+    schema = load_schema()
+    rows, kinds = [], []
     with Catalog.open(root, create=False, readonly=True) as catalog:
+        labels_of = {g: catalog.labels(g, schema) for g in {r.garment_id for r in catalog.iterations()}}
         for row in catalog.iterations(kinds=("collect",)):
             unseen = row.garment_id in test
-            if not row.contact or (which == "unseen" and not unseen) or (which == "seen" and unseen):
+            if (which == "unseen" and not unseen) or (which == "seen" and unseen) or row.n_frames <= 0:
                 continue
             path = catalog.iteration_path(row)
-            pred = predict_iteration(model, path)
-            probs = pred.probabilities()
-            rows.append((row.garment_id, confidence(probs), _quality(path),
+            probs = predict_iteration(model, path).probabilities()
+            quality = _quality(path) if row.contact else "no contact"
+            kinds.append((quality, _share_right(probs, labels_of[row.garment_id])))
+            if not row.contact:
+                continue
+            rows.append((row.garment_id, confidence(probs), quality,
                          float(probs[GRIP_HEAD][1]) if GRIP_HEAD in probs else None,
                          float(np.max(probs[CONFIDENCE_PROPERTY]))))
     conf = np.array([r[1] for r in rows])
@@ -82,7 +109,8 @@ def measure(root: Path, model_path: Path, which: str) -> dict:
             "good_data_stops_good": None if p_good is None or not good.any() else
             float((p_good[good] >= CONFIDENCE_THRESHOLD).mean()),
             "good_data_stops_poor": None if p_good is None or not (~good).any() else
-            float((p_good[~good] >= CONFIDENCE_THRESHOLD).mean())}
+            float((p_good[~good] >= CONFIDENCE_THRESHOLD).mean()),
+            "accuracy_by_grip": _accuracy_by_grip(kinds)}
 
 
 def _fmt(v) -> str:
@@ -106,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     for key, value in result.items():
         if key in ("auroc_by_cause", "auroc_p_good_by_cause"):
             print(f"{key}: " + ", ".join(f"{c} {_fmt(a)}" for c, a in value.items()))
+        elif key == "accuracy_by_grip":
+            print(f"{key}: " + ", ".join(f"{c} {_fmt(a)} ({n})" for c, (a, n) in value.items()))
         else:
             print(f"{key}: {_fmt(value)}")
     if args.json:

@@ -190,6 +190,7 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     with Catalog.open(data) as catalog:
         poor = {r.path for r in catalog.iterations() if r.contact and not r.effective_valid}
         good = {r.path for r in catalog.iterations() if r.effective_valid}
+        missed = {r.path for r in catalog.iterations() if not r.contact and r.n_frames > 0}
         samples = collect_samples(catalog, schema, "tactile", grip_head=True)
     n_props = len(schema.properties)
     assert poor and {s.path for s in samples} == poor | good
@@ -214,3 +215,10 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     measured = bench.measure(data, tmp_path / "m" / "model.pt", "all")
     assert measured["contact_iterations"] == len(poor | good) and measured["poor"] == len(poor)
     assert 0.0 <= measured["auroc"] <= 1.0 and measured["auroc_p_good"] is not None
+    # what a poor grip costs: every iteration predicted, counted under its kind (and a poor one under its causes)
+    by_grip = measured["accuracy_by_grip"]
+    assert by_grip["good"][1] == len(good) and by_grip["poor"][1] == len(poor)
+    assert by_grip.get("no contact", (0.0, 0))[1] == len(missed)
+    assert all(0.0 <= share <= 1.0 for share, _ in by_grip.values())
+    causes = set(by_grip) - {"good", "poor", "no contact"}
+    assert causes and all(by_grip[c][1] <= len(poor) for c in causes)

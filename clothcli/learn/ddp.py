@@ -13,6 +13,7 @@ training is a plain single process.
 
 from __future__ import annotations
 
+import gc
 import os
 from dataclasses import dataclass
 
@@ -70,7 +71,15 @@ def init(env: DistEnv, device: torch.device) -> None:
 
 
 def shutdown(env: DistEnv) -> None:
+    """Leave the group. The collection first is for a race in torch/gloo at exit, not for memory: a gloo
+    worker thread that drops the last reference to a Python-made tensor of the last collective needs the
+    GIL, and if the interpreter is already finalizing, Python ends that thread (pthread_exit) inside C++
+    that may not unwind: "terminate called without an active exception", SIGABRT, after the model was
+    saved. The group's C++ threads outlive `destroy_process_group`, so this cannot be joined away; the
+    collection's pause lets them finish first. Measured with two gloo ranks doing a DDP step and an
+    all_gather_object: 10 aborts in 210 runs without it, 0 in 140 with it."""
     if env.enabled and dist.is_initialized():
+        gc.collect()
         dist.destroy_process_group()
 
 
