@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_scripts import load_bench
 from learn_store import make_learn_store
 
 from clothcli.learn.checkpoint import save_checkpoint
@@ -16,16 +14,10 @@ from clothcli.learn.train import TrainConfig, split_for
 from clothcli.schema import load_schema
 from clothcli.store.catalog import Catalog
 
-AUDIT = Path(__file__).resolve().parents[1] / "bench" / "audit_shortcuts.py"
-
 
 @pytest.fixture(scope="module")
 def audit():
-    spec = importlib.util.spec_from_file_location("audit_shortcuts", AUDIT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("audit_shortcuts")
 
 
 def test_logistic_regression_separates_what_is_separable(audit):

@@ -2,27 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
+from bench_scripts import load_bench
 from learn_store import make_learn_store
 
 from clothcli.learn.checkpoint import save_checkpoint
 from clothcli.learn.splits import Split
 from clothcli.sim.garments import generate_garment
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
 
 @pytest.fixture(scope="module")
 def ceiling():
-    sys.path.insert(0, str(BENCH))  # it imports the audit's regression, as run from bench/
-    spec = importlib.util.spec_from_file_location("label_ceiling", BENCH / "label_ceiling.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("label_ceiling")  # it imports the audit's regression, as run from bench/
 
 
 def test_the_ceiling_reads_the_hidden_physics_of_the_unseen_garments(ceiling, tmp_path, capsys):

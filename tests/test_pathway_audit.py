@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from bench_scripts import load_bench
 
 from clothcli.sim.garments import generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.sensors import SimSensor, sensor_spec
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
 
 @pytest.fixture(scope="module")
 def audit():
-    spec = importlib.util.spec_from_file_location("pathway_audit", BENCH / "pathway_audit.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("pathway_audit")
 
 
 def test_the_fine_detail_is_the_band_s_share_of_a_pattern_and_nothing_for_a_flat_change(audit):

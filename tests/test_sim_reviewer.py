@@ -7,12 +7,12 @@ and author, never override anyone's review, and err at the stated rates.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 import yaml
+from bench_scripts import load_bench
 
 from clothcli.cli.app import run
 from clothcli.learn.datasets import collect_samples
@@ -209,9 +209,7 @@ def test_training_after_the_review_learns_grip_quality_from_the_poor_grips_only(
     prediction = predict_iteration(model, data / sorted(poor)[0])
     assert 0.0 <= prediction.grip_quality <= 1.0 and GRIP_HEAD in prediction.probabilities()
     assert [p.key for p in prediction.properties] == schema.keys()
-    spec = importlib.util.spec_from_file_location("grip_confidence", ROOT / "bench" / "grip_confidence.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_bench("grip_confidence")
     measured = bench.measure(data, tmp_path / "m" / "model.pt", "all")
     assert measured["contact_iterations"] == len(poor | good) and measured["poor"] == len(poor)
     assert 0.0 <= measured["auroc"] <= 1.0 and measured["auroc_p_good"] is not None
