@@ -20,6 +20,7 @@ machine does not count; the cache build is wall time with 2 workers.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -235,8 +236,11 @@ def main() -> None:
 
         for network in ("tactile", "video"):
             model = build_model(network, "compact", heads).eval()
-            loaded = LoadedModel(model, network, "compact", arch_spec("compact").input_hw, keys, schema, "bench")
-            for label, root in (("format 2, stored contact", new), ("format 1, contact computed", old)):
+            kept = LoadedModel(model, network, "compact", arch_spec("compact").input_hw, keys, schema, "bench")
+            removed = dataclasses.replace(kept, markers="remove")
+            for label, root, loaded in (("format 2, stored contact", new, kept),
+                                        ("format 1, contact computed", old, kept),
+                                        ("format 2, markers removed (the default of new models)", new, removed)):
                 times = []
                 for rel in paths[:16]:
                     t0 = time.process_time()

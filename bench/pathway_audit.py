@@ -9,8 +9,10 @@ frame at ×0 holds what the markers, the sensor noise and the press's own shape 
 reaches the sensor moves the measure well above it. Causes: the weave relief's depth (smoothness), read at
 the force limit; the loose fibres (fuzziness), read at a light touch (2 N), since a firm press flattens them.
 
-Run: .venv/bin/python bench/pathway_audit.py [--garments 12] [--width 320] [--no-markers]
-(`--no-markers`: the same sensor with its printed dots left off, to see what they add to the floor.)
+Run: .venv/bin/python bench/pathway_audit.py [--garments 12] [--width 320] [--no-markers | --remove-markers]
+(`--no-markers`: the same sensor with its printed dots left off, to see what they add to the floor;
+`--remove-markers`: the dots printed, then removed from the frame and the background as the tactile networks'
+input does by default, `perception/markers.py`.)
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import dataclasses
 import cv2
 import numpy as np
 
+from clothcli.perception.markers import remove_markers
 from clothcli.sim.garments import generate_garment
 from clothcli.sim.gelsight import OpticalModel, load_calibration
 from clothcli.sim.learnability import FORCE_LIMIT_N, held_fold
@@ -46,7 +49,8 @@ def fine_detail(diff: np.ndarray, pressed: np.ndarray, mm_per_px: float) -> list
     return out
 
 
-def reading(sensor: SimSensor, garment, field: str, scale: float, force_n: float) -> list[float]:
+def reading(sensor: SimSensor, garment, field: str, scale: float, force_n: float, remove: bool = False
+            ) -> list[float]:
     texture = dataclasses.replace(garment.texture, **{field: max(getattr(garment.texture, field) * scale, 1e-9)})
     varied = dataclasses.replace(garment, texture=texture)
     optics = sensor.optics
@@ -54,14 +58,19 @@ def reading(sensor: SimSensor, garment, field: str, scale: float, force_n: float
                         np.random.default_rng(5))
     indentation = press.indentation(force_n)
     frame = sensor.render(indentation, press.shear_dir, press.shear_gain_mm, np.random.default_rng(6))
-    return fine_detail(frame.astype(np.float32) - sensor.blank_rgb, indentation > 0.0, optics.mm_per_px)
+    background = sensor.blank_rgb
+    if remove:
+        frame, background = remove_markers(frame), remove_markers(np.clip(np.rint(background), 0, 255).astype(np.uint8))
+    return fine_detail(frame.astype(np.float32) - background, indentation > 0.0, optics.mm_per_px)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--garments", type=int, default=12)
     parser.add_argument("--width", type=int, default=320, help="GelSight render width (4:3)")
-    parser.add_argument("--no-markers", action="store_true", help="leave the sensor's printed dots off")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--no-markers", action="store_true", help="leave the sensor's printed dots off")
+    what.add_argument("--remove-markers", action="store_true", help="print the dots, then remove them")
     args = parser.parse_args()
     spec = sensor_spec(0)
     if args.no_markers:
@@ -77,7 +86,8 @@ def main() -> None:
             ("relief depth (smoothness), force limit", "amplitude_mm", FORCE_LIMIT_N, garments),
             ("loose fibres (fuzziness), light touch, garments at least a little fuzzy", "fuzz_mm", LIGHT_TOUCH_N,
              fuzzy)):
-        table = np.array([[reading(sensor, g, field, s, force) for s in SCALES] for g in chosen])  # (g, s, band)
+        table = np.array([[reading(sensor, g, field, s, force, args.remove_markers) for s in SCALES]
+                          for g in chosen])  # (g, s, band)
         print(f"  {label} ({len(chosen)}):")
         for b, (lo_mm, hi_mm) in enumerate(BANDS_MM):
             cells = table[:, :, b]

@@ -26,9 +26,10 @@ def garment_labels(garment_id: int) -> dict[str, int]:
 def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_frames: int = 10,
                      failed_every: int = 4, label: bool = True, height: int = 48, width: int = 64,
                      store_contact: bool = True, format_version: int = FORMAT_VERSION,
-                     order: list[int] | None = None) -> Path:
+                     order: list[int] | None = None, dots: bool = False) -> Path:
     """`store_contact`: each file carries its per-frame contact measure, as collection writes it (False: as
-    format-1 files, whose max-contact frame training has to compute). `order`: the garments' insertion order."""
+    format-1 files, whose max-contact frame training has to compute). `order`: the garments' insertion order.
+    `dots`: a GelSight's printed markers on the background and every frame, moved a pixel where pressed."""
     schema = load_schema()
     with Catalog.open(root) as catalog:
         for g in order if order is not None else range(n_garments):
@@ -40,6 +41,8 @@ def make_learn_store(root: Path, n_garments: int = 6, iterations: int = 5, n_fra
                 rec = make_record(garment_id=g, session_id=session_id, iteration_index=i, n_frames=n_frames,
                                   contact=success, seed=100 * g, height=height, width=width)
                 _texture(rec, g)
+                if dots:
+                    _dots(rec)
                 _ridge(rec, success, np.random.default_rng(1000 * g + i))
                 if store_contact:
                     verdict = judge_contact(rec.frames_rgb, rec.background_rgb)
@@ -60,6 +63,24 @@ def _texture(rec, garment_id: int) -> None:
     xx = np.arange(frames.shape[2])[None, None, :, None]
     stripes = 45.0 * np.sin(2 * np.pi * xx / (3.0 + 3.0 * (garment_id % 2)))
     rec.frames_rgb = np.clip(frames + pressed * stripes, 0, 255).astype(np.uint8)
+
+
+def _dots(rec) -> None:
+    """Dark dots of about 2 px every 10 px (a 640-wide sensor's markers at this width), shifted a pixel to
+    the right on the frames where they lie in the press."""
+    h, w = rec.background_rgb.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+
+    def grid(shift: int) -> np.ndarray:
+        rows = ((yy - 5) % 10 == 0) | ((yy - 6) % 10 == 0)
+        return rows & (((xx - 5 - shift) % 10 == 0) | ((xx - 6 - shift) % 10 == 0))
+
+    plain = rec.background_rgb.astype(np.float32)
+    rec.background_rgb = (plain * np.where(grid(0), 0.5, 1.0)[..., None]).astype(np.uint8)
+    for t, frame in enumerate(rec.frames_rgb):
+        pressed = (frame.astype(np.float32) - plain).mean(-1) > 20
+        dots = np.where(pressed, grid(1), grid(0))
+        rec.frames_rgb[t] = (frame * np.where(dots, 0.5, 1.0)[..., None]).astype(np.uint8)
 
 
 def _ridge(rec, success: bool, rng: np.random.Generator) -> None:

@@ -253,19 +253,47 @@ def test_the_cli_starts_without_torch_h5py_or_opencv(tmp_path):
     assert lines[0] == "[]" and lines[-1] == "[]"
 
 
-def test_cached_input_is_the_preprocessing_inference_uses(store):
-    """The cache's rows are the frames resized once; the input equals `tactile_input` of the raw frames."""
+@pytest.fixture(scope="module")
+def dotted(tmp_path_factory):
+    """Frames of 128 x 96 with printed dots: enough pixels for a dot to be told from the cloth."""
+    return make_learn_store(tmp_path_factory.mktemp("dots") / "data", n_garments=2, iterations=2, n_frames=12,
+                            height=96, width=128, dots=True)
+
+
+@pytest.mark.parametrize("markers", ["keep", "remove"])
+@pytest.mark.parametrize("use_cache", [True, False])
+def test_cached_input_is_the_preprocessing_inference_uses(dotted, markers, use_cache):
+    """The cache's rows are the frames resized once (their dots removed first, with "remove"); the input equals
+    `tactile_input` of the raw frames, from the cache or straight from the recordings."""
     from clothcli.learn.preprocess import tactile_input
+    from clothcli.perception.markers import marker_mask
     from clothcli.store.recording import open_iteration
 
+    store = dotted
     samples = _samples(store)[:4]
-    prepared = prepare_samples(store, "tactile", samples, (24, 30), True)
+    prepared = prepare_samples(store, "tactile", samples, (24, 30), use_cache, markers=markers)
+    assert prepared.cache.spec.markers == markers
     ds = make_dataset("tactile", store, samples, prepared.cache, (24, 30), False, 0)
     for i, s in enumerate(samples):
         with open_iteration(store / s.path) as h5:
             m = prepared.cache.entries[s.path].max_contact
-            want = tactile_input(h5["gelsight/frames"][m], h5["gelsight/background"][()], (24, 30))
+            frame, background = h5["gelsight/frames"][m], h5["gelsight/background"][()]
+            want = tactile_input(frame, background, (24, 30), markers)
+        assert marker_mask(background).mean() > 0.02  # (the dots are there to remove)
         assert np.array_equal(ds[i][0].numpy(), want)
+        assert not np.array_equal(want, tactile_input(frame, background, (24, 30),
+                                                      "keep" if markers == "remove" else "remove"))
+
+
+def test_caches_of_frames_as_recorded_keep_their_keys():
+    """A cache built before the markers could be removed is still found (the keys of DATA/cache/ folders of
+    that time), and one with the dots removed is another folder; the depth network has no markers."""
+    assert CacheSpec("image", (64, 80)).key == "3709d622e946"
+    assert CacheSpec("video", (64, 80)).key == "d7931ee6e821"
+    assert CacheSpec.for_network("depth", (64, 80), markers="remove").key == "7ce8c74275fd"
+    assert CacheSpec("image", (64, 80), markers="remove").key != CacheSpec("image", (64, 80)).key
+    with pytest.raises(ClothError, match="--markers 'blur'"):
+        CacheSpec("image", (64, 80), markers="blur")
 
 
 def test_infer_reads_the_stored_max_contact_frame_and_predicts_the_same(store):

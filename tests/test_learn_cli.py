@@ -208,9 +208,29 @@ def test_train_and_eval_errors_are_one_line(trained, tmp_path, capsys):
     _one_error_line(capsys, run([*base, "train", "tactile", "--arch", "resnet", "--out", str(tmp_path / "x")]),
                     "unknown architecture")
     _one_error_line(capsys, run([*base, "train", "tactile", "--out", str(models["tactile"])]), "pass --resume")
+    _one_error_line(capsys, run([*base, "train", "tactile", "--markers", "blur", "--out", str(tmp_path / "x")]),
+                    "--markers 'blur': choose remove | keep")
+    _one_error_line(capsys, run([*base, "train", "tactile", "--markers", "keep", "--resume", "--epochs", "3",
+                                 "--out", str(models["tactile"])]), "was trained with --markers remove")
+    _one_error_line(capsys, run([*base, "data", "cache", "--markers", "blur"]), "--markers 'blur'")
     _one_error_line(capsys, run([*base, "train", "tactile", "--split", "icra18", "--workers", "0",
                                  "--out", str(tmp_path / "y")]), "no train/test split")
     _one_error_line(capsys, run(["--data", str(tmp_path / "nothing"), "train", "depth"]), "no catalog")
     _one_error_line(capsys, run([*base, "train", "tactile", "--device", "cuda", "--out", str(tmp_path / "z")]),
                     "no CUDA device")
     _one_error_line(capsys, run([*base, "eval", str(tmp_path / "none")]), "no such model")
+
+
+def test_a_model_says_what_it_did_with_the_markers(trained, tmp_path, capsys):
+    """New models remove the printed dots (and say so); a model from before the choice kept them, and is still
+    read as it was trained."""
+    root, models = trained
+    doc = torch.load(models["tactile"] / CHECKPOINT_FILE, weights_only=False)
+    assert doc["markers"] == "remove" and load_model(models["tactile"]).markers == "remove"
+    del doc["markers"]
+    old = tmp_path / "before_markers.pt"
+    torch.save(doc, old)
+    assert load_model(old).markers == "keep"
+    recording = str(_first_iteration(root))
+    assert run(["infer", recording, "--model", str(old)]) == 0
+    assert run(["infer", recording, "--model", str(models["tactile"])]) == 0

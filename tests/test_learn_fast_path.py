@@ -30,7 +30,7 @@ HEADS = {p.key: p.n_classes for p in load_schema().properties}
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     return make_learn_store(tmp_path_factory.mktemp("infer") / "data", n_garments=2, iterations=3, n_frames=24,
-                            height=96, width=128)
+                            height=96, width=128, dots=True)
 
 
 def _paths(root):
@@ -38,7 +38,7 @@ def _paths(root):
         return [catalog.iteration_path(row) for row in catalog.iterations()]
 
 
-def _model(network: str) -> LoadedModel:
+def _model(network: str, markers: str = "keep") -> LoadedModel:
     torch.manual_seed(3)
     net = build_model(network, "compact", HEADS).eval()
     for m in net.modules():  # BN statistics that are not the identity, so every layer matters
@@ -46,7 +46,7 @@ def _model(network: str) -> LoadedModel:
             m.running_mean.uniform_(-0.3, 0.3)
             m.running_var.uniform_(0.5, 2.0)
     return LoadedModel(net, network, "compact", arch_spec("compact").input_hw, list(HEADS), load_schema(), "m",
-                       {k: 1.3 for k in HEADS})
+                       {k: 1.3 for k in HEADS}, markers=markers)
 
 
 def _reference(model: LoadedModel, path) -> tuple[int, dict[str, np.ndarray]]:
@@ -59,9 +59,10 @@ def _reference(model: LoadedModel, path) -> tuple[int, dict[str, np.ndarray]]:
         if isinstance(module, MaxPool2x2):
             plain.features._modules[name] = torch.nn.MaxPool2d(kernel_size=2, stride=2)
     if model.network == "video":
-        x = tactile_sequence(frames[sequence_indices(index, len(frames))], background, model.input_hw)[None]
+        x = tactile_sequence(frames[sequence_indices(index, len(frames))], background, model.input_hw,
+                             model.markers)[None]
     else:
-        x = tactile_input(frames[index], background, model.input_hw)[None]
+        x = tactile_input(frames[index], background, model.input_hw, model.markers)[None]
     with torch.no_grad():
         out = plain(torch.from_numpy(x))
     return index, {k: torch.softmax(v / 1.3, 1)[0].numpy() for k, v in out.items()}
@@ -73,9 +74,10 @@ def _set_max_contact(path, index: int) -> None:
         h5["verdict"].attrs["max_contact_index"] = index
 
 
+@pytest.mark.parametrize("markers", ["keep", "remove"])
 @pytest.mark.parametrize("network", ["tactile", "video"])
-def test_predictions_are_exactly_the_straightforward_computations(store, network, tmp_path):
-    model = _model(network)
+def test_predictions_are_exactly_the_straightforward_computations(store, network, markers, tmp_path):
+    model = _model(network, markers)
     for path in _paths(store)[:3]:
         index, want = _reference(model, path)
         got = predict_iteration(model, path)

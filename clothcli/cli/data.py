@@ -216,7 +216,10 @@ def cache_cmd(
     network: str = typer.Option("tactile", "--network", help="tactile | video | depth | all"),
     arch: str = typer.Option("compact", "--arch", help="The architecture whose input size is cached (compact "
                              "64x80, vgg16/vgg19 224x224)."),
-    model: Path | None = typer.Option(None, "--model", help="Cache for this model's network and input size instead."),
+    model: Path | None = typer.Option(None, "--model", help="Cache for this model's network, input size and "
+                                      "markers instead."),
+    markers: str = typer.Option("remove", "--markers", help="remove | keep: the tactile frames as `train "
+                                "--markers` reads them (default: as a new model does)."),
     check: bool = typer.Option(False, "--check", help="Only report what is cached; exit 1 when anything is missing, "
                                "stale or unreadable."),
     workers: int = typer.Option(2, "--workers", help="Processes that decode the recordings."),
@@ -228,18 +231,19 @@ def cache_cmd(
     from clothcli.learn.models import arch_spec
     from clothcli.learn.train import labelled, report_unreadable
 
-    jobs = _cache_jobs(network, arch, model)
+    jobs = _cache_jobs(network, arch, model, markers)
     schema = load_schema()
     root = data_root(ctx)
     with open_catalog(ctx, create=False, readonly=None) as catalog:
-        wanted = {net: [s.path for s in labelled(collect_samples(catalog, schema, net))] for net, _ in jobs}
+        wanted = {net: [s.path for s in labelled(collect_samples(catalog, schema, net))] for net, _, _ in jobs}
     table = Table(title=f"decoded cache of {root} (in {cache_root(root)})", title_justify="left")
     table.add_column("cache", no_wrap=True)
     for col in ("recordings", "added now", "judged now", "unreadable", "size", "per recording"):
         table.add_column(col, justify="right")
     incomplete = False
-    for net, hw in jobs:
-        cache = FrameCache.for_dataset(root, CacheSpec.for_network(net, hw or arch_spec(arch).input_hw))
+    for net, hw, net_markers in jobs:
+        cache = FrameCache.for_dataset(root, CacheSpec.for_network(net, hw or arch_spec(arch).input_hw,
+                                                                   markers=net_markers))
         paths = wanted[net]
         if check:
             stale = cache.stale(root, paths)
@@ -262,21 +266,25 @@ def cache_cmd(
         raise typer.Exit(1)
 
 
-def _cache_jobs(network: str, arch: str, model: Path | None) -> list[tuple[str, tuple[int, int] | None]]:
-    """(network, input size or None for the arch's) for each cache to build."""
+def _cache_jobs(network: str, arch: str, model: Path | None, markers: str
+                ) -> list[tuple[str, tuple[int, int] | None, str]]:
+    """(network, input size or None for the arch's, markers) for each cache to build."""
     from clothcli.errors import ClothError
-    from clothcli.learn.options import NETWORKS
+    from clothcli.learn.options import MARKER_MODES, NETWORKS
 
     if model is not None:
         from clothcli.learn.checkpoint import load_checkpoint
+        from clothcli.learn.preprocess import markers_of
 
         doc = load_checkpoint(model)
-        return [(doc["network"], tuple(doc["input_hw"]))]
+        return [(doc["network"], tuple(doc["input_hw"]), markers_of(doc))]
+    if markers not in MARKER_MODES:
+        raise ClothError(f"--markers {markers!r}: choose {' | '.join(MARKER_MODES)}")
     if network == "all":
-        return [(n, None) for n in NETWORKS]
+        return [(n, None, markers) for n in NETWORKS]
     if network not in NETWORKS:
         raise ClothError(f"--network {network!r}: choose one of {', '.join(NETWORKS)} or all")
-    return [(network, None)]
+    return [(network, None, markers)]
 
 
 def register(app: typer.Typer) -> None:

@@ -15,8 +15,10 @@ from clothcli.learn.options import (
     ARCH_NAMES,
     COMBINE_METHODS,
     DEFAULT_ARCH,
+    DEFAULT_MARKERS,
     GRIP_CLASSES,
     INCLUDE_KINDS,
+    MARKER_MODES,
     PAPER_ARCH,
     SPLIT_MODES,
 )
@@ -62,6 +64,10 @@ def register(app: typer.Typer) -> None:
                                        help="Tactile networks: also learn P(good data) from the reviews (valid "
                                        "against poor grips: contact, reviewed invalid); the confidence of a "
                                        "trial uses it. --no-grip-head: the paper's heads only."),
+        markers: str = typer.Option(DEFAULT_MARKERS, "--markers", help=f"{' | '.join(MARKER_MODES)}: tactile "
+                                    "networks: remove the GelSight's printed marker dots from each frame and its "
+                                    "background before the difference (they hide the cloth's texture), or keep "
+                                    "the frames as recorded (the paper; the dots' motion shows the gel's shear)."),
     ) -> None:
         """Train a network on the store; `torchrun --nproc_per_node N .venv/bin/clothcli train ...` runs DDP."""
         from clothcli.learn.ddp import env_from_torchrun
@@ -72,7 +78,8 @@ def register(app: typer.Typer) -> None:
                              workers=workers, device=device, split=split,
                              split_file=str(split_file) if split_file else None,
                              pretrained=str(pretrained) if pretrained else None, threads=threads, cache=cache,
-                             strict=strict, amp=amp, include=list(include or []), grip_head=grip_head)
+                             strict=strict, amp=amp, include=list(include or []), grip_head=grip_head,
+                             markers=markers)
         root = data_root(ctx)
         out_dir = out or (root / "models" / network)
         result = train(root, out_dir, config, resume=resume, console=console)

@@ -8,8 +8,8 @@ the network's input.
 
 Where: `DATA/cache/<kind>-<h>x<w>-<key>/` (`$CLOTHCLI_CACHE` moves it; a dataset folder that is not
 writable falls back to `~/.cache/clothcli/`). `<key>` hashes the preprocessing (cache layout, input
-size, frame window, contact-verdict version), so another preprocessing gets its own folder. Inside:
-`frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its path, its
+size, frame window, contact-verdict version, markers removed or kept), so another preprocessing gets its
+own folder. Inside: `frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its path, its
 size and modification time (finished recordings are never rewritten, so these change exactly when the
 content does), its rows, frame count and max-contact frame, or why it is unreadable; an index-only cache (training
 straight from the recordings) also holds where each raw-chunk image lies in its file. A recording that
@@ -34,9 +34,11 @@ from typing import Any
 import numpy as np
 
 from clothcli.errors import ClothError, RecordingError
-from clothcli.learn.preprocess import depth_input, resize_to
+from clothcli.learn.options import LEGACY_MARKERS, MARKER_MODES
+from clothcli.learn.preprocess import depth_input, tactile_frame
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
+from clothcli.perception.markers import REMOVAL_VERSION
 from clothcli.store import durable
 from clothcli.store.recording import image_chunk_offsets, open_iteration, stored_contact
 
@@ -62,17 +64,21 @@ class CacheSpec:
     kind: str
     input_hw: tuple[int, int]
     arrays: bool = True
+    markers: str = LEGACY_MARKERS  # tactile frames: "remove" the printed dots before resizing, or "keep" them
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ClothError(f"cache kind {self.kind!r}: choose one of {', '.join(KINDS)}")
+        if self.markers not in MARKER_MODES:
+            raise ClothError(f"--markers {self.markers!r}: choose {' | '.join(MARKER_MODES)}")
 
     @classmethod
-    def for_network(cls, network: str, input_hw: tuple[int, int], arrays: bool = True) -> CacheSpec:
-        """The depth network's input is square, of the side of the arch's input height."""
+    def for_network(cls, network: str, input_hw: tuple[int, int], arrays: bool = True,
+                    markers: str = LEGACY_MARKERS) -> CacheSpec:
+        """The depth network's input is square, of the side of the arch's input height (and has no markers)."""
         kind = kind_of(network)
         hw = (int(input_hw[0]), int(input_hw[0])) if kind == "depth" else (int(input_hw[0]), int(input_hw[1]))
-        return cls(kind, hw, arrays)
+        return cls(kind, hw, arrays, LEGACY_MARKERS if kind == "depth" else markers)
 
     @property
     def key(self) -> str:
@@ -81,6 +87,8 @@ class CacheSpec:
                "window": VIDEO_WINDOW_FRAMES if self.kind == "video" else 0}
         if not self.arrays:
             doc["chunks"] = 1  # the index holds each raw-chunk recording's image offsets
+        if self.markers != LEGACY_MARKERS:  # (caches of the frames as recorded keep the key they had)
+            doc["markers"] = [self.markers, REMOVAL_VERSION]
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
 
     @property
@@ -184,8 +192,8 @@ def prepare(root: Path, rel: str, spec: CacheSpec) -> Prepared:
                 if offsets is not None:
                     out.image_shape, out.chunks = list(background.shape), offsets
             else:
-                rows = np.stack([resize_to(np.asarray(f), spec.input_hw) for f in chosen]
-                                + [resize_to(background, spec.input_hw)])
+                rows = np.stack([tactile_frame(f, spec.input_hw, spec.markers) for f in chosen]
+                                + [tactile_frame(background, spec.input_hw, spec.markers)])
                 out.arrays = rows.transpose(0, 3, 1, 2)  # channel-first, as the network reads it
             return out
     except FileNotFoundError:
@@ -295,7 +303,8 @@ class FrameCache:
 
     def _save(self) -> None:
         doc = {"key": self.spec.key, "kind": self.spec.kind, "input_hw": list(self.spec.input_hw),
-               "arrays": self.spec.arrays, "verdict_version": VERDICT_VERSION, "rows": self.rows,
+               "arrays": self.spec.arrays, "markers": self.spec.markers, "verdict_version": VERDICT_VERSION,
+               "rows": self.rows,
                "row_shape": list(self.spec.row_shape), "dtype": self.spec.dtype.name,
                "entries": {k: e.to_list() for k, e in self.entries.items()}}
         durable.write_text(self.index_path, json.dumps(doc))

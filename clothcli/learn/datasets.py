@@ -27,7 +27,8 @@ from torch.utils.data import DataLoader, Dataset
 from clothcli.errors import ClothError, RecordingError
 from clothcli.learn.cache import CacheSpec, Entry, FrameCache, stamp_or_none
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
-from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, resize_to
+from clothcli.learn.options import LEGACY_MARKERS
+from clothcli.learn.preprocess import INTENSITY_OFFSET_MAX, TACTILE_SCALE, depth_input, tactile_frame
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, sequence_indices
 from clothcli.schema import Schema
 from clothcli.store.catalog import LEARNING_KINDS, Catalog
@@ -115,9 +116,11 @@ class Prepared:
 
 
 def prepare_samples(root: Path, network: str, samples: list[Sample], input_hw: tuple[int, int], use_cache: bool,
-                    workers: int = 0, progress=None, strict: bool = False) -> Prepared:
-    """Build (or reuse) the cache for `samples` and drop the unreadable ones (`strict`: refuse instead)."""
-    spec = CacheSpec.for_network(network, input_hw, arrays=use_cache)
+                    workers: int = 0, progress=None, strict: bool = False, markers: str = LEGACY_MARKERS
+                    ) -> Prepared:
+    """Build (or reuse) the cache for `samples` and drop the unreadable ones (`strict`: refuse instead).
+    `markers`: the model's ("remove" the printed dots from the tactile frames, or "keep" them)."""
+    spec = CacheSpec.for_network(network, input_hw, arrays=use_cache, markers=markers)
     cache = FrameCache.for_dataset(root, spec)
     report = cache.build(root, [s.path for s in samples], workers, progress)
     bad = dict(report.unreadable)
@@ -244,15 +247,16 @@ class TactileDataset(_Tactile):
     def __init__(self, root: Path, samples: list[Sample], cache: FrameCache, mode: str,
                  input_hw: tuple[int, int], train: bool = False, seed: int = 0):
         super().__init__(samples, cache, mode, input_hw, train, seed)
-        self.files = _FileCache(root, input_hw, {s.path: cache.entries[s.path] for s in samples})
+        self.markers = cache.spec.markers
+        self.files = _FileCache(root, input_hw, {s.path: cache.entries[s.path] for s in samples}, self.markers)
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
         sample = self.samples[i]
         try:
             raw, background = self.files.get(sample.path)
             scratch = self.files.scratch(raw)
-            resized = np.stack([resize_to(raw.frame(int(k), scratch), self.input_hw)  # each before the next read
-                                for k in self.frame_indices(i)]).transpose(0, 3, 1, 2)
+            resized = np.stack([tactile_frame(raw.frame(int(k), scratch), self.input_hw, self.markers)
+                                for k in self.frame_indices(i)]).transpose(0, 3, 1, 2)  # each before the next read
         except (KeyError, OSError, ValueError) as exc:
             raise RecordingError(f"{sample.path}: damaged recording ({exc})") from None
         x = self.compose(resized[None], background.transpose(2, 0, 1)[None], np.array([i]))[0]
@@ -324,8 +328,9 @@ class _FileCache:
     (`ImageChunks`, no HDF5 open), else as `RawChunks`; a file changed since is read checked. Without
     `input_hw` (depth): the h5py file."""
 
-    def __init__(self, root: Path, input_hw: tuple[int, int] | None, entries: dict[str, Entry] | None = None):
-        self.root, self.input_hw, self.entries = Path(root), input_hw, entries or {}
+    def __init__(self, root: Path, input_hw: tuple[int, int] | None, entries: dict[str, Entry] | None = None,
+                 markers: str = LEGACY_MARKERS):
+        self.root, self.input_hw, self.entries, self.markers = Path(root), input_hw, entries or {}, markers
         self._pid = -1
         self._files: OrderedDict[str, tuple] = OrderedDict()
         self._scratch = np.zeros(0, np.uint8)
@@ -359,13 +364,14 @@ class _FileCache:
         else:
             raw = RawChunks.open(path)
         try:
-            return raw, resize_to(raw.background(self.scratch(raw)), self.input_hw)
+            return raw, tactile_frame(raw.background(self.scratch(raw)), self.input_hw, self.markers)
         except BaseException:
             raw.close()
             raise
 
     def __getstate__(self) -> dict:
-        return {"root": self.root, "input_hw": self.input_hw, "entries": self.entries, "_pid": -1,
+        return {"root": self.root, "input_hw": self.input_hw, "entries": self.entries, "markers": self.markers,
+                "_pid": -1,
                 "_files": OrderedDict(), "_scratch": np.zeros(0, np.uint8)}
 
 

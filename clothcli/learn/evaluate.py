@@ -20,6 +20,7 @@ from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_
 from clothcli.learn.datasets import collect_samples, make_dataset, make_loader, prepare_samples
 from clothcli.learn.metrics import HeadScore, mean_accuracy, predict, score_all
 from clothcli.learn.options import GRIP_HEAD, learning_kinds
+from clothcli.learn.preprocess import markers_of
 from clothcli.learn.provenance import check_model_dataset
 from clothcli.learn.splits import Split
 from clothcli.learn.train import labelled, partition
@@ -116,7 +117,7 @@ def evaluate_model(model_path: str | Path, root: Path, schema: Schema, workers: 
     parts = partition(samples, Split.from_dict(doc["split"]))
     input_hw = tuple(doc["input_hw"])
     prepared = prepare_samples(root, network, parts["val"] + parts["test"], input_hw, use_cache, max(workers, 1),
-                               progress, strict)
+                               progress, strict, markers_of(doc))
     readable = {s.path for s in prepared.samples}
     parts = {role: [s for s in part if role == "train" or s.path in readable] for role, part in parts.items()}
     if network == "depth":

@@ -23,8 +23,8 @@ from clothcli.learn.calibration import discounted, given_good_grip, temperatures
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
 from clothcli.learn.grip_judge import gel_deposit, judge_features, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
-from clothcli.learn.options import GRIP_CLASSES
-from clothcli.learn.preprocess import depth_input, resize_to, tactile_input
+from clothcli.learn.options import GRIP_CLASSES, LEGACY_MARKERS
+from clothcli.learn.preprocess import depth_input, markers_of, tactile_difference, tactile_frame
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
@@ -47,6 +47,7 @@ class LoadedModel:
     path: str
     temperatures: dict[str, float] = field(default_factory=dict)  # per head, fitted on validation (calibration.py)
     grip_judge: dict | None = None  # P(good data) from the imprint's statistics (grip_judge.py), in place of the head
+    markers: str = LEGACY_MARKERS  # tactile: the printed dots removed ("remove") or kept, as the model was trained
 
 
 @dataclass
@@ -100,7 +101,8 @@ def load_model(path: str | Path, schema: Schema | None = None) -> LoadedModel:
     schema = schema or load_schema()
     check_schema(doc, schema, p)
     return LoadedModel(model_from_checkpoint(doc), doc["network"], doc["arch"], tuple(doc["input_hw"]),
-                       list(doc["head_keys"]), schema, str(p), temperatures_of(doc), doc.get("grip_judge"))
+                       list(doc["head_keys"]), schema, str(p), temperatures_of(doc), doc.get("grip_judge"),
+                       markers_of(doc))
 
 
 def _to_prediction(model: LoadedModel, probs: dict[str, np.ndarray], source: str, **extra) -> Prediction:
@@ -147,14 +149,17 @@ def predict_frames(model: LoadedModel, frames: np.ndarray, background: np.ndarra
 
 def _network_input(model: LoadedModel, frame_at, index: int, n_frames: int, background: np.ndarray) -> np.ndarray:
     """The batch of one the network reads: the max-contact frame, or the video network's 9 frames ending
-    there. `frame_at(i)` gives frame i (it may reuse one buffer: each frame is resized before the next is
-    read); only these frames are read, and one the sequence repeats (an early peak repeats frame 0) once.
-    The same values as `tactile_sequence` / `tactile_input` of the chosen frames."""
-    background = resize_to(background, model.input_hw)
+    there. `frame_at(i)` gives recorded frame i (it may reuse one buffer: each frame is resized before the next
+    is read); only these frames are read, and one the sequence repeats (an early peak repeats frame 0) once.
+    `background` as recorded. The same values as `tactile_sequence` / `tactile_input` of the chosen frames."""
+    def frame(i: int) -> np.ndarray:
+        return tactile_frame(frame_at(i), model.input_hw, model.markers)
+
+    small_background = tactile_frame(background, model.input_hw, model.markers)
     if model.network != "video":
-        return tactile_input(frame_at(index), background, model.input_hw)[None]
+        return tactile_difference(frame(index), small_background)[None]
     unique, where = np.unique(sequence_indices(index, n_frames), return_inverse=True)
-    return np.stack([tactile_input(frame_at(int(i)), background, model.input_hw) for i in unique])[where][None]
+    return np.stack([tactile_difference(frame(int(i)), small_background) for i in unique])[where][None]
 
 
 def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source: str, contact: bool, index: int,
@@ -213,7 +218,7 @@ def predict_iteration(model: LoadedModel, path: str | Path) -> Prediction:
         # raw chunk reads into one buffer, each checked against its Fletcher-32 sum (RawChunks.verified)
         raw = RawChunks.verified(h5)
         scratch = np.empty(raw.scratch_bytes, np.uint8)
-        background = resize_to(raw.background(scratch), model.input_hw)
+        background = raw.background()  # its own array: the frames reuse `scratch`
         return _predict_chosen(model, lambda i: raw.frame(i, scratch), background, str(path),
                                bool(h5["verdict"].attrs["contact"]), stored.max_contact_index, stored.frame_scores,
                                sensor_id)

@@ -8,6 +8,9 @@ GRIP_CLASSES = ("fail", "success")
 GRIP_HEAD = "grip_quality"  # tactile networks: P(the touch gave good data), learnt from the reviews
 COMBINE_METHODS = ("product", "mean")
 SPLIT_MODES = ("random", "icra18")
+MARKER_MODES = ("remove", "keep")  # tactile frames: the printed marker dots removed before the difference, or kept
+DEFAULT_MARKERS = "remove"  # new models
+LEGACY_MARKERS = "keep"  # a model or cache that does not say (every model before the choice)
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them
 
 

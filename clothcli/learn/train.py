@@ -54,7 +54,8 @@ from clothcli.learn.gel_check import deposit_share, reference_backgrounds
 from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, judge_features
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
-from clothcli.learn.options import learning_kinds
+from clothcli.learn.options import DEFAULT_MARKERS, MARKER_MODES, learning_kinds
+from clothcli.learn.preprocess import markers_of
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
 from clothcli.schema import Schema, load_schema
@@ -91,6 +92,9 @@ class TrainConfig:
     # tactile networks: a grip-quality head learnt from the reviews (valid against poor grips), which makes the
     # trial's confidence (explore/decision.py) mean "good data and the right class"; False: the paper's heads
     grip_head: bool = True
+    # tactile networks: remove the GelSight's printed marker dots before the difference (perception/markers.py),
+    # or keep the frames as recorded (the paper's input)
+    markers: str = DEFAULT_MARKERS
 
     def check(self) -> None:
         learning_kinds(self.include)
@@ -108,6 +112,8 @@ class TrainConfig:
             raise ClothError("--threads must be at least 1")
         if not self.lr > 0:
             raise ClothError("--lr must be positive")
+        if self.markers not in MARKER_MODES:
+            raise ClothError(f"--markers {self.markers!r}: choose {' | '.join(MARKER_MODES)}")
 
 
 @dataclass
@@ -247,6 +253,8 @@ def _previous(ckpt_path: Path, config: TrainConfig, resume: bool, schema: Schema
                          f"not {config.arch} {config.network}")
     if doc["network"] != "depth" and doc["schema"]["schema_hash"] != schema.content_hash:
         raise ModelError(f"--resume: {ckpt_path} was trained under another label schema")
+    if doc["network"] != "depth" and markers_of(doc) != config.markers:
+        raise ModelError(f"--resume: {ckpt_path} was trained with --markers {markers_of(doc)}; pass the same")
     return doc
 
 
@@ -259,11 +267,12 @@ def _prepare(root: Path, config: TrainConfig, samples: list[Sample], input_hw, e
     if env.is_main:
         with _progress(console, True, running_metrics=False) as bar:
             prepared = prepare_samples(root, config.network, samples, input_hw, config.cache, build_workers, bar,
-                                       config.strict)
+                                       config.strict, config.markers)
         report_unreadable(console, prepared.unreadable)
     ddp.barrier(env)
     if prepared is None:
-        prepared = prepare_samples(root, config.network, samples, input_hw, config.cache, 0, None, config.strict)
+        prepared = prepare_samples(root, config.network, samples, input_hw, config.cache, 0, None, config.strict,
+                                   config.markers)
     return prepared
 
 
@@ -462,7 +471,7 @@ def _validate(model, val_set, config: TrainConfig, device, keys, sizes, workers:
 def _payload(model, optimizer, config: TrainConfig, schema: Schema, split: Split, epoch: int, history, trained_s,
              keys, sizes, input_hw, counts, root) -> dict[str, Any]:
     return {
-        "network": config.network, "arch": config.arch, "input_hw": list(input_hw),
+        "network": config.network, "arch": config.arch, "input_hw": list(input_hw), "markers": config.markers,
         "head_keys": keys, "head_sizes": sizes, "schema": schema.tag(), "config": asdict(config),
         "split": split.to_dict(), "epoch": epoch, "epochs_planned": config.epochs, "history": history,
         **split_provenance(split),
