@@ -1,7 +1,7 @@
-"""The grip judge (learn/grip_judge.py): P(good data) from thirteen global statistics of the network's own
-input, three of the contact verdict's touched share per frame and the gel check of the background, fitted from
-the reviews when the tactile network trains with its grip-quality head, stored in the model file, and read by
-inference in place of the head."""
+"""The grip judge (learn/grip_judge.py): P(good data) from thirteen global statistics of the network's input
+(with the markers kept), three of the contact verdict's touched share per frame and the gel check of the
+background, fitted from the reviews when the tactile network trains with its grip-quality head, stored in the
+model file, and read by inference in place of the head."""
 
 from __future__ import annotations
 
@@ -107,8 +107,11 @@ def test_a_judge_fitted_on_the_image_statistics_alone_still_reads_them():
 @pytest.fixture(scope="module")
 def reviewed(tmp_path_factory):
     """A learning store in which a reviewer marked some contact iterations invalid: poor grips."""
-    root = make_learn_store(tmp_path_factory.mktemp("judge") / "data", n_garments=6, iterations=6, n_frames=12,
-                            failed_every=100)
+    return _reviewed(tmp_path_factory.mktemp("judge") / "data")
+
+
+def _reviewed(path, **store):
+    root = make_learn_store(path, n_garments=6, iterations=6, n_frames=12, failed_every=100, **store)
     with Catalog.open(root) as catalog:
         rows = [r for r in catalog.iterations() if r.contact]
         for row in rows[::3]:
@@ -153,15 +156,33 @@ def test_the_video_networks_judge_reads_its_max_contact_frame(reviewed, tmp_path
                                                                         abs=1e-12)
 
 
-def _contact_features(root, model):
-    """The first contact iteration's path and its FEATURES, computed here from the file."""
+def test_the_judge_reads_the_markers_a_network_removes(tmp_path):
+    """A network that reads its frames with the printed dots removed (the default) has a judge that reads them
+    kept: their drag is how a fold's creep shows. A judge from before that choice read the network's input."""
+    root = _reviewed(tmp_path / "data", height=96, width=128, dots=True)
+    train(root, tmp_path / "m", TrainConfig(network="tactile", epochs=1, batch=4, threads=1))
+    model = load_model(tmp_path / "m")
+    assert model.markers == "remove" and model.grip_judge["markers"] == "keep"
+    path, kept = _contact_features(root, model, "keep")
+    _, removed = _contact_features(root, model, "remove")
+    assert not np.allclose(kept[:len(STATS)], removed[:len(STATS)])  # (the dots are there, and they matter)
+    assert predict_iteration(model, path).grip_quality == pytest.approx(float(p_good(model.grip_judge, kept)),
+                                                                        abs=1e-12)
+    del model.grip_judge["markers"]  # as a judge saved before it said what it reads
+    assert predict_iteration(model, path).grip_quality == pytest.approx(float(p_good(model.grip_judge, removed)),
+                                                                        abs=1e-12)
+
+
+def _contact_features(root, model, markers: str = "keep"):
+    """The first contact iteration's path and its FEATURES, computed here from the file (its frames' markers
+    kept or removed)."""
     with Catalog.open(root, create=False) as catalog:
         path = root / next(r.path for r in catalog.iterations() if r.contact)
     with open_iteration(path) as h5:
         stored = stored_contact(h5)
         index = stored.max_contact_index
         background = h5["gelsight/background"][()]
-        x = tactile_input(h5["gelsight/frames"][index], background, model.input_hw)
+        x = tactile_input(h5["gelsight/frames"][index], background, model.input_hw, markers)
         deposit = gel_deposit(model.grip_judge, background, h5["gelsight"].attrs["sensor_id"])
     return path, judge_features(x, stored.frame_scores, index, deposit)
 

@@ -10,7 +10,9 @@ come from the contact verdict's touched share per frame (how much of the pad the
 the press peaked in the closure, and whether it was still spreading there): a partial or light grip covers
 less of the pad, and a creeping fold is still spreading when the gripper stops. One more comes from the gel
 check (`gel_check.py`): how much of the no-contact background is darker than the same gel's usual one, which is
-where a deposit on the gel shows (the network's input cancels it). README, "Grip judge", gives what each adds
+where a deposit on the gel shows (the network's input cancels it). The statistics are of the frame as recorded,
+its printed markers kept (`JUDGE_MARKERS`), even for a network that reads them removed: the markers ride on the
+gel, and their drag is how a GelSight shows a fold creeping or sliding. README, "Grip judge", gives what each adds
 on unseen garments. It is fitted when the tactile network is trained with its
 grip-quality head (good: valid iterations; poor: contact, yet the review said invalid), stored in the model
 file, and read by `infer` and `explore` in place of the head.
@@ -26,6 +28,7 @@ import cv2
 import numpy as np
 
 from clothcli.learn.gel_check import deposit_share
+from clothcli.learn.options import LEGACY_MARKERS
 from clothcli.learn.preprocess import TACTILE_SCALE
 
 STATS = ("mean_r", "mean_g", "mean_b", "std_r", "std_g", "std_b", "abs_mean", "area_30", "area_60",
@@ -37,6 +40,12 @@ FEATURES = STATS + DYNAMICS + CHECKS  # the order of `judge_features`; a judge s
 RISE_FRAMES = 3  # "still spreading": the touched share gained over this many frames up to the peak
 MIN_PER_CLASS = 5  # fewer poor (or good) reviewed grips than this: no judge, the head stands
 _NEWTON_STEPS = 50
+JUDGE_MARKERS = LEGACY_MARKERS  # the judge reads the frames with their markers kept (stored with it as "markers")
+
+
+def judge_markers(judge: dict[str, Any], model_markers: str) -> str:
+    """What the judge's statistics are of: a judge fitted before it said so read the network's own input."""
+    return str(judge.get("markers", model_markers))
 
 
 def grip_stats(x: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ import torch
 from clothcli.errors import ModelError, RecordingError
 from clothcli.learn.calibration import discounted, given_good_grip, temperatures_of
 from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_checkpoint, resolve_model_path
-from clothcli.learn.grip_judge import gel_deposit, judge_features, p_good
+from clothcli.learn.grip_judge import gel_deposit, judge_features, judge_markers, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.options import GRIP_CLASSES, LEGACY_MARKERS
 from clothcli.learn.preprocess import depth_input, markers_of, tactile_difference, tactile_frame
@@ -173,7 +173,12 @@ def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source
     deposit = None
     if model.grip_judge is not None and GRIP_HEAD in probs:  # the max-contact frame: the video's last
         deposit = gel_deposit(model.grip_judge, background, sensor_id)
-        features = judge_features(x[0, -1] if x.ndim == 5 else x[0], frame_scores, index, deposit)
+        seen = x[0, -1] if x.ndim == 5 else x[0]
+        markers = judge_markers(model.grip_judge, model.markers)
+        if markers != model.markers:  # the max-contact frame as the judge reads it
+            seen = tactile_difference(tactile_frame(frame_at(index), model.input_hw, markers),
+                                      tactile_frame(background, model.input_hw, markers))
+        features = judge_features(seen, frame_scores, index, deposit)
         good = float(p_good(model.grip_judge, features))
         probs[GRIP_HEAD] = np.array([1.0 - good, good])
     return _to_prediction(model, probs, source, contact=contact, max_contact_index=index, n_frames=n_frames,

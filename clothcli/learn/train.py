@@ -51,7 +51,7 @@ from clothcli.learn.datasets import (
     prepare_samples,
 )
 from clothcli.learn.gel_check import deposit_share, reference_backgrounds
-from clothcli.learn.grip_judge import MIN_PER_CLASS, fit_judge, judge_features
+from clothcli.learn.grip_judge import JUDGE_MARKERS, MIN_PER_CLASS, fit_judge, judge_features
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
 from clothcli.learn.options import DEFAULT_MARKERS, MARKER_MODES, learning_kinds
@@ -261,8 +261,7 @@ def _previous(ckpt_path: Path, config: TrainConfig, resume: bool, schema: Schema
 def _prepare(root: Path, config: TrainConfig, samples: list[Sample], input_hw, env: ddp.DistEnv, workers: int,
              console: Console | None) -> Prepared:
     """Rank 0 builds the cache (and finds unreadable recordings); the other ranks then read what it built."""
-    # the cache build reads with processes of its own: at least 2 unless the user asked for none
-    build_workers = workers if config.workers is not None else 2
+    build_workers = _build_workers(config, workers)
     prepared = None
     if env.is_main:
         with _progress(console, True, running_metrics=False) as bar:
@@ -339,7 +338,8 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
     counts = {k: len(v) for k, v in parts.items()}
     fit_judge_here = grip and not previous and env.is_main  # (only rank 0 saves the model)
     judge = previous.get("grip_judge") if previous else (
-        _fit_grip_judge(config.network, root, parts["train"], cache, spec.input_hw) if fit_judge_here else None)
+        _fit_grip_judge(config.network, root, parts["train"], cache, spec.input_hw, _build_workers(config, workers))
+        if fit_judge_here else None)
     if fit_judge_here and console:
         console.print(f"grip judge: fitted on {judge['n_good']} good and {judge['n_poor']} poor grips" if judge else
                       f"grip judge: fewer than {MIN_PER_CLASS} reviewed poor (or good) grips, P(good) from the head")
@@ -377,13 +377,27 @@ def _train(root: Path, out_dir: Path, ckpt_path: Path, config: TrainConfig, prev
                        prepared.added, startup_s, config.threads or 0)
 
 
-def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, input_hw) -> dict[str, Any] | None:
-    """The grip judge (learn/grip_judge.py) on the training split's inputs as the network sees them, without
-    augmentation, their contact measure and the gel check against each sensor's reference background (made
-    from these iterations, stored with the judge): the reviewed valid iterations against the poor grips (the
-    grip-quality head's targets)."""
+def _build_workers(config: TrainConfig, workers: int) -> int:
+    """The cache build reads with processes of its own: at least 2 unless the user asked for none."""
+    return workers if config.workers is not None else 2
+
+
+def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, input_hw, build_workers: int = 0
+                    ) -> dict[str, Any] | None:
+    """The grip judge (learn/grip_judge.py) on the training split's max-contact frames at the network's input size
+    with the markers kept (`JUDGE_MARKERS`: their drag shows a fold creeping or sliding, whatever the network
+    reads), without augmentation, their contact measure and the gel check against each sensor's reference
+    background (made from these iterations, stored with the judge): the reviewed valid iterations against the
+    poor grips (the grip-quality head's targets)."""
     if not samples:
         return None
+    if cache.spec.markers != JUDGE_MARKERS:  # the frames as recorded, from a cache of their own
+        network = "tactile"
+        numpy_state = np.random.get_state()
+        with torch.random.fork_rng(devices=[]):  # its loader's workers draw seeds: the training's draws stay
+            cache = prepare_samples(root, network, samples, input_hw, cache.spec.arrays, build_workers,
+                                    markers=JUDGE_MARKERS).cache
+        np.random.set_state(numpy_state)
     inputs = make_dataset(network, root, samples, cache, input_hw, False, 0)
     measures, backgrounds = [], []
     for sample in samples:
@@ -399,6 +413,7 @@ def _fit_grip_judge(network: str, root: Path, samples: list[Sample], cache, inpu
     judge = fit_judge(np.array(features), np.array([s.targets[-1] == 1 for s in samples]))
     if judge is not None:
         judge["gel_references"] = {sensor: torch.from_numpy(ref) for sensor, ref in references.items()}
+        judge["markers"] = JUDGE_MARKERS
     return judge
 
 
