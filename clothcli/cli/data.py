@@ -270,7 +270,7 @@ def _cache_jobs(network: str, arch: str, model: Path | None, markers: str
                 ) -> list[tuple[str, tuple[int, int] | None, str]]:
     """(network, input size or None for the arch's, markers) for each cache to build."""
     from clothcli.errors import ClothError
-    from clothcli.learn.options import MARKER_MODES, NETWORKS
+    from clothcli.learn.options import NETWORKS, check_markers
 
     if model is not None:
         from clothcli.learn.checkpoint import load_checkpoint
@@ -278,8 +278,7 @@ def _cache_jobs(network: str, arch: str, model: Path | None, markers: str
 
         doc = load_checkpoint(model)
         return [(doc["network"], tuple(doc["input_hw"]), markers_of(doc))]
-    if markers not in MARKER_MODES:
-        raise ClothError(f"--markers {markers!r}: choose {' | '.join(MARKER_MODES)}")
+    check_markers(markers)
     if network == "all":
         return [(n, None, markers) for n in NETWORKS]
     if network not in NETWORKS:

@@ -9,8 +9,8 @@ the network's input.
 Where: `DATA/cache/<kind>-<h>x<w>-<key>/` (`$CLOTHCLI_CACHE` moves it; a dataset folder that is not
 writable falls back to `~/.cache/clothcli/`). `<key>` hashes the preprocessing (cache layout, input
 size, frame window, contact-verdict version, markers removed or kept), so another preprocessing gets its
-own folder. Inside: `frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its path, its
-size and modification time (finished recordings are never rewritten, so these change exactly when the
+own folder. Inside: `frames.u8` (rows of (3, h, w) uint8) or `depth.f32`, and `index.json`: per recording its
+path, its size and modification time (finished recordings are never rewritten, so these change exactly when the
 content does), its rows, frame count and max-contact frame, or why it is unreadable; an index-only cache (training
 straight from the recordings) also holds where each raw-chunk image lies in its file. A recording that
 is new or changed is added on the next build; the rest is reused. Builds append and then replace the
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from clothcli.errors import ClothError, RecordingError
-from clothcli.learn.options import LEGACY_MARKERS, MARKER_MODES
+from clothcli.learn.options import LEGACY_MARKERS, check_markers
 from clothcli.learn.preprocess import depth_input, tactile_frame
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import DEFAULT_STEP_FRAMES, SEQUENCE_LENGTH
@@ -69,8 +69,7 @@ class CacheSpec:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ClothError(f"cache kind {self.kind!r}: choose one of {', '.join(KINDS)}")
-        if self.markers not in MARKER_MODES:
-            raise ClothError(f"--markers {self.markers!r}: choose {' | '.join(MARKER_MODES)}")
+        check_markers(self.markers)
 
     @classmethod
     def for_network(cls, network: str, input_hw: tuple[int, int], arrays: bool = True,
@@ -304,8 +303,7 @@ class FrameCache:
     def _save(self) -> None:
         doc = {"key": self.spec.key, "kind": self.spec.kind, "input_hw": list(self.spec.input_hw),
                "arrays": self.spec.arrays, "markers": self.spec.markers, "verdict_version": VERDICT_VERSION,
-               "rows": self.rows,
-               "row_shape": list(self.spec.row_shape), "dtype": self.spec.dtype.name,
+               "rows": self.rows, "row_shape": list(self.spec.row_shape), "dtype": self.spec.dtype.name,
                "entries": {k: e.to_list() for k, e in self.entries.items()}}
         durable.write_text(self.index_path, json.dumps(doc))
 

@@ -371,8 +371,7 @@ class _FileCache:
 
     def __getstate__(self) -> dict:
         return {"root": self.root, "input_hw": self.input_hw, "entries": self.entries, "markers": self.markers,
-                "_pid": -1,
-                "_files": OrderedDict(), "_scratch": np.zeros(0, np.uint8)}
+                "_pid": -1, "_files": OrderedDict(), "_scratch": np.zeros(0, np.uint8)}
 
 
 def make_dataset(network: str, root: Path, samples: list[Sample], cache: FrameCache, input_hw: tuple[int, int],

@@ -14,6 +14,15 @@ LEGACY_MARKERS = "keep"  # a model or cache that does not say (every model befor
 INCLUDE_KINDS = ("explore",)  # session kinds train/eval leave out unless `--include` names them
 
 
+def check_markers(markers: str) -> str:
+    """`markers` if it is one of MARKER_MODES; else the one line that says what to pass."""
+    from clothcli.errors import ClothError
+
+    if markers not in MARKER_MODES:
+        raise ClothError(f"--markers {markers!r}: choose {' | '.join(MARKER_MODES)}")
+    return markers
+
+
 def learning_kinds(include: tuple[str, ...] | list[str] = ()) -> tuple[str, ...]:
     """The session kinds learned from and measured on: collect and import, plus what `--include` adds. The
     robot's own explore trials are chosen by a depth network: left in silently, they would change what an

@@ -54,7 +54,7 @@ from clothcli.learn.gel_check import deposit_share, reference_backgrounds
 from clothcli.learn.grip_judge import JUDGE_MARKERS, MIN_PER_CLASS, fit_judge, judge_features
 from clothcli.learn.metrics import masked_loss, mean_accuracy, predict, score_all
 from clothcli.learn.models import GRIP_HEAD, NETWORKS, arch_spec, build_model, load_pretrained_file
-from clothcli.learn.options import DEFAULT_MARKERS, MARKER_MODES, learning_kinds
+from clothcli.learn.options import DEFAULT_MARKERS, check_markers, learning_kinds
 from clothcli.learn.preprocess import markers_of
 from clothcli.learn.splits import SPLIT_MODES, Split, check_split_garments, load_split_file, make_split
 from clothcli.learn.threads import thread_count, torch_threads
@@ -112,8 +112,7 @@ class TrainConfig:
             raise ClothError("--threads must be at least 1")
         if not self.lr > 0:
             raise ClothError("--lr must be positive")
-        if self.markers not in MARKER_MODES:
-            raise ClothError(f"--markers {self.markers!r}: choose {' | '.join(MARKER_MODES)}")
+        check_markers(self.markers)
 
 
 @dataclass
