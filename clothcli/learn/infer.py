@@ -24,7 +24,7 @@ from clothcli.learn.checkpoint import check_schema, load_checkpoint, model_from_
 from clothcli.learn.grip_judge import gel_deposit, judge_features, judge_markers, p_good
 from clothcli.learn.models import DEPTH_HEAD, GRIP_HEAD
 from clothcli.learn.options import GRIP_CLASSES, LEGACY_MARKERS
-from clothcli.learn.preprocess import depth_input, markers_of, tactile_difference, tactile_frame
+from clothcli.learn.preprocess import depth_input, markers_of, tactile_difference, tactile_frame, tactile_input
 from clothcli.perception.contact import VERDICT_VERSION, judge_contact
 from clothcli.perception.frames import sequence_indices
 from clothcli.schema import Schema, load_schema
@@ -176,8 +176,7 @@ def _predict_chosen(model: LoadedModel, frame_at, background: np.ndarray, source
         seen = x[0, -1] if x.ndim == 5 else x[0]
         markers = judge_markers(model.grip_judge, model.markers)
         if markers != model.markers:  # the max-contact frame as the judge reads it
-            seen = tactile_difference(tactile_frame(frame_at(index), model.input_hw, markers),
-                                      tactile_frame(background, model.input_hw, markers))
+            seen = tactile_input(frame_at(index), background, model.input_hw, markers)
         features = judge_features(seen, frame_scores, index, deposit)
         good = float(p_good(model.grip_judge, features))
         probs[GRIP_HEAD] = np.array([1.0 - good, good])
